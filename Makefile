@@ -1,0 +1,84 @@
+SHELL := /bin/bash
+.SHELLFLAGS := -eu -o pipefail -c
+.DEFAULT_GOAL := help
+
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.stamp
+# Blender's extension tool, shipped inside the bpy wheel (resolved when a recipe runs).
+BLENDER_EXT = $(firstword $(wildcard $(VENV)/lib/python3.11/site-packages/bpy/*/scripts/addons_core/bl_pkg/cli/blender_ext.py))
+
+# Debian packages the tests need: glslang (GLSL validation), EGL + Mesa llvmpipe
+# (offscreen OpenGL), Xvfb, and the X11/GL libraries that bpy links against.
+SYSTEM_PACKAGES := glslang-tools libegl1 libgl1 libgl1-mesa-dri libegl-mesa0 libopengl0 libglx0 xvfb \
+	libx11-6 libxext6 libxi6 libxxf86vm1 libxfixes3 libxrender1 libxkbcommon0 libxt6 libsm6 libice6
+
+DEMO_PRESETS = $(wordlist 1,3,$(sort $(wildcard presets/*.json)))
+
+.PHONY: help venv system-deps test test-fast demo bench build validate clean distclean
+
+help:
+	@echo "make demo       render a few presets into ./out (PNG)"
+	@echo "make test       full test suite (installs .venv and Debian packages when missing)"
+	@echo "make test-fast  tests not marked slow"
+	@echo "make bench      benchmarks"
+	@echo "make build      extension zip into ./dist"
+	@echo "make validate   validate blender_manifest.toml with Blender's extension tool"
+	@echo "make clean      remove build outputs (keeps .venv); distclean also removes .venv"
+
+venv: $(STAMP)
+
+$(STAMP): requirements.txt
+	@if [ ! -x $(PY) ]; then $(PYTHON) -m venv $(VENV); fi
+	$(PY) -m pip install --disable-pip-version-check -q -r requirements.txt
+	@touch $@
+
+system-deps:
+	@missing=""; \
+	for p in $(SYSTEM_PACKAGES); do \
+		dpkg-query -W -f='$${Status}' "$$p" 2>/dev/null | grep -q "ok installed" || missing="$$missing $$p"; \
+	done; \
+	if [ -n "$$missing" ]; then \
+		echo "installing Debian packages:$$missing"; \
+		sudo=""; [ "$$(id -u)" -eq 0 ] || sudo="sudo"; \
+		$$sudo apt-get update -q; \
+		DEBIAN_FRONTEND=noninteractive $$sudo apt-get install -y -q --no-install-recommends $$missing; \
+	fi
+
+# pytest exits 5 when it collects no test; NO_TESTS_OK=1 (set by .ci/run) turns that into success.
+NO_TESTS_OK ?= 0
+
+test: venv system-deps
+	@rc=0; $(PY) -m pytest -q tests || rc=$$?; \
+	if [ $$rc -eq 5 ] && [ "$(NO_TESTS_OK)" = 1 ]; then echo "pytest collected no test (exit 5)"; rc=0; fi; \
+	exit $$rc
+
+test-fast: venv system-deps
+	$(PY) -m pytest -q -m "not slow" tests
+
+demo: venv
+	@if [ -z "$(DEMO_PRESETS)" ]; then echo "make demo: no presets/*.json" >&2; exit 1; fi
+	@mkdir -p out
+	@for f in $(DEMO_PRESETS); do \
+		name=$$(basename "$$f" .json); \
+		echo "render $$f -> out/$$name.png"; \
+		$(PY) -m addon render "$$f" -o "out/$$name.png"; \
+	done
+
+bench: venv
+	$(PY) -m bench
+
+validate: venv
+	$(PY) $(BLENDER_EXT) validate .
+
+build: venv
+	@mkdir -p dist
+	$(PY) $(BLENDER_EXT) build --source-dir . --output-dir dist
+
+clean:
+	rm -rf out build dist .pytest_cache bench/out
+	find . -path ./$(VENV) -prune -o -name __pycache__ -type d -prune -exec rm -rf {} +
+
+distclean: clean
+	rm -rf $(VENV)
