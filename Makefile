@@ -63,7 +63,7 @@ demo: venv
 	@for f in $(DEMO_PRESETS); do \
 		name=$$(basename "$$f" .json); \
 		echo "render $$f -> out/$$name.png"; \
-		$(PY) -m addon render "$$f" -o "out/$$name.png"; \
+		$(PY) -m addon render "$$f" --size 512 --out "out/$$name.png"; \
 	done
 
 bench: venv
