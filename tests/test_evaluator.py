@@ -110,3 +110,17 @@ def test_kernel_values_match_oracle_uniforms(shared_dir, oracle_index):
         kp = to_kernel(p)
         for uniform, field in names.items():
             assert F32(getattr(kp, field)) == F32(entry["uniforms"][uniform]), (entry["name"], uniform)
+
+
+def test_every_tiling_code_renders_its_own_structure():
+    """All 18 tiling codes give finite maps; codes differing in tiling give different maps."""
+    base = schema.defaults()
+    seen = {}
+    for code in range(18):
+        p = dict(base, tiling_type=code, jittering=0.7, resolution=60)
+        out = evaluator.render(p, 48)["pptbf"]
+        assert np.all(np.isfinite(out)) and out.std() > 0, code
+        seen[code] = out
+    for a in range(18):
+        for b in range(a + 1, 18):
+            assert not np.array_equal(seen[a], seen[b]), (a, b)

@@ -79,3 +79,22 @@ def test_uv_domain_is_resolution_independent(shared_dir, authors_tables):
     # while the paper domain changes the pattern with the size
     paper = evaluator.render(params, 128, domain="paper", tables=authors_tables)["pptbf"]
     assert not np.allclose(paper[::2, ::2], small, atol=1e-3)
+
+
+@pytest.mark.parametrize("name", ["cells/111357_seg_scrop", "tilings/bricks_seg_scrop",
+                                  "dots/TexturesCom_Snow0067_2_S_seg_scrop"])
+def test_cli_paper_render_matches_oracle(name, shared_dir, oracle_dir, tmp_path, repo_root):
+    """The documented CLI call reproduces the oracle's npz (pptbf, random and binary)."""
+    import subprocess
+    import sys
+    out = tmp_path / "o.npz"
+    cmd = [sys.executable, "-m", "addon", "render", str(shared_dir / "reference" / "params" / f"{name}.txt"),
+           "--size", "256", "--domain", "paper", "--tables", str(shared_dir / "reference" / "tables"),
+           "--threshold-rule", "paper", "--out", str(out)]
+    subprocess.run(cmd, cwd=repo_root, check=True, capture_output=True)
+    ours = dict(np.load(out))
+    oracle = np.load(oracle_dir / f"{name}.npz")
+    assert ours["pptbf"].dtype == np.float32 and ours["binary"].dtype == np.uint8
+    frac, frac_random, _ = _agreement(ours, oracle)
+    assert frac >= MIN_PPTBF and frac_random >= MIN_PPTBF
+    assert np.mean(ours["binary"] == oracle["binary"]) >= MIN_BINARY

@@ -64,8 +64,9 @@ def cell_distance(x1, y1, px, py, cx, cy, hx, hy, p, larp, euclid=False):
     with np.errstate(divide="ignore", invalid="ignore"):
         ex = np.where(dx < 0, (-dx) / ((px - cx) + hx), dx / ((cx + hx) - px))
         ey = np.where(dy < 0, (-dy) / ((py - cy) + hy), dy / ((cy + hy) - py))
-    lp = length(dx, dy) if euclid else pnorm(dx, dy, p)
-    return (F32(1) - larp) * lp + larp * fmax_kernel(ex, ey)
+        lp = length(dx, dy) if euclid else pnorm(dx, dy, p)
+        # 0 * inf = NaN for a point on its cell border, as on the GPU (spec §9.5)
+        return (F32(1) - larp) * lp + larp * fmax_kernel(ex, ey)
 
 
 def first_argmin(d):
