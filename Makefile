@@ -66,6 +66,9 @@ demo: venv
 		$(PY) -m addon render "$$f" --size 512 --out "out/$$name.png"; \
 	done
 
+gallery: venv
+	$(PY) docs/gallery.py
+
 bench: venv
 	$(PY) -m bench
 
