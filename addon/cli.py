@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Command line interface: ``python -m addon render PARAMS --size N --out OUT``.
+"""Command line interface: ``python -m addon render PARAMS --size N --out OUT`` and
+``python -m addon bake (--preset NAME | --params FILE | --jobs FILE) ...``.
 
 No bpy needed. Every error is printed on one line to stderr as
 ``pptbf: error: <message>`` and the exit status is 2 (also for usage errors).
@@ -76,6 +77,46 @@ def _size(text: str) -> int:
     return n
 
 
+def _bake_size(text: str) -> int:
+    from .core.bake import MAX_SIZE as BAKE_MAX
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid size {text!r} (an integer)") from None
+    if not 1 <= n <= BAKE_MAX:
+        raise argparse.ArgumentTypeError(f"size {n} outside [1, {BAKE_MAX}]")
+    return n
+
+
+BAKE_HELP = """\
+outputs (--outputs, comma separated; one single-channel file each):
+  pptbf        the raw PPTBF value (integer formats: value / max, max in 'PPTBF:scale')
+  random       the per-cell random value in [0, 1]
+  equalized    rank of each value in the image's distribution, in [0, 1]
+  mask         binary structure, white fraction = the params' threshold
+  mask@C       ... at coverage C (0..1): file label mask_030 for 0.3
+  mask_aa[@C]  anti-aliased mask (2x2 supersamples per edge pixel, averaged)
+
+formats and depths: exr half|float (default float), png 8|16 (default 8),
+tif 8|16|float (default 16). Files: OUT/TEMPLATE.EXT, TEMPLATE fields {name},
+{output}, {size} (default {name}_{output}). Top row first (v = 0 is the bottom
+row). EXR files carry colorInteropID "data" (Blender loads them as Non-Color);
+set PNG/TIFF images to Non-Color in Blender.
+
+--seamless snaps rotation (90 degree steps), zoom, aspect ratio and turbulence
+frequency so that the UV square is one period, and prints what moved.
+
+--jobs FILE: a JSON list of jobs, each an object with the fields preset | params,
+size, outputs, out and optionally backend, seamless, format, depth, template,
+name, domain, tables, tile_rows, aa_samples (relative paths are relative to the
+jobs file). Every job is baked even when another fails; the exit status is 2 if
+any failed. See docs/baking.md.
+"""
+
+JOB_FIELDS = ("preset", "params", "size", "outputs", "out", "backend", "seamless", "format",
+              "depth", "template", "name", "domain", "tables", "tile_rows", "aa_samples")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="python -m addon",
                      description="PPTBF (Point Process Texture Basis Functions) tools.")
@@ -104,6 +145,40 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", required=True, metavar="OUT",
                    help="output file: " + ", ".join(FORMATS))
     r.set_defaults(func=cmd_render)
+
+    b = sub.add_parser("bake", help="bake PPTBF maps (masks, equalized, random, ...) to image files",
+                       description="Bake a preset or parameter file to one image file per output, "
+                                   "in bounded memory (up to 16384x16384).",
+                       epilog=BAKE_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    src = b.add_mutually_exclusive_group(required=True)
+    src.add_argument("--preset", metavar="NAME", help="a preset of the project (presets/NAME.json)")
+    src.add_argument("--params", metavar="FILE", help="parameter file (.json preset or the "
+                                                      "paper's two-line .txt)")
+    src.add_argument("--jobs", metavar="FILE", help="JSON file with a list of bake jobs")
+    b.add_argument("--size", type=_bake_size, metavar="N", help="output size N x N pixels")
+    b.add_argument("--outputs", metavar="LIST", help="comma-separated outputs, e.g. "
+                                                     "mask,mask@0.3,random")
+    b.add_argument("--out", metavar="DIR", help="output folder (must exist)")
+    b.add_argument("--backend", metavar="NAME", default=None,
+                   help="evaluator: numpy (default), osl or glsl where available")
+    b.add_argument("--seamless", action="store_true", default=None,
+                   help="tileable maps: snap the parameters to the nearest periodic ones")
+    b.add_argument("--format", metavar="FMT", default=None, help="exr (default), png or tif")
+    b.add_argument("--depth", metavar="D", default=None, help="8, 16, half or float")
+    b.add_argument("--template", metavar="T", default=None,
+                   help="file name template (default {name}_{output})")
+    b.add_argument("--name", metavar="NAME", default=None,
+                   help="{name} in the template (default: the preset or file name)")
+    b.add_argument("--domain", choices=DOMAINS, default=None,
+                   help="uv (default): pattern fixed on UV; paper: zoom N/resolution")
+    b.add_argument("--tables", metavar="DIR", default=None,
+                   help="folder with permutation.txt and noise.txt (default: project tables)")
+    b.add_argument("--tile-rows", type=int, metavar="R", default=None,
+                   help="rows per band (default: 262144 pixels per band)")
+    b.add_argument("--aa-samples", type=int, choices=(2, 4), default=None,
+                   help="mask_aa supersamples per axis (default 2)")
+    b.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    b.set_defaults(func=cmd_bake)
     return parser
 
 
@@ -182,6 +257,272 @@ def cmd_render(args) -> int:
     return 0
 
 
+# ----------------------------------------------------------------------------------- bake
+
+def preset_dirs() -> list:
+    """Folders searched by ``--preset NAME``, in order (the project's presets/ for now)."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    return [os.path.join(os.path.dirname(here), "presets")]
+
+
+def find_preset(name: str) -> str:
+    """Path of preset NAME (``presets/NAME.json``); ParamError listing the known ones."""
+    n = str(name).strip()
+    if n.lower().endswith(".json"):
+        n = n[:-5]
+    if not n or any(sep in n for sep in ("/", "\\", os.sep)) or n in (".", ".."):
+        raise ParamError(f"invalid preset name {name!r} (a name like 'bricks'; use --params "
+                         f"for a file)", file="--preset")
+    known = []
+    for d in preset_dirs():
+        path = os.path.join(d, n + ".json")
+        if os.path.isfile(path):
+            return path
+        if os.path.isdir(d):
+            known += [f[:-5] for f in os.listdir(d) if f.endswith(".json")]
+    listing = ", ".join(sorted(set(known))) or "none"
+    raise ParamError(f"preset '{n}' not found in {', '.join(preset_dirs())} (available: {listing})",
+                     file="--preset")
+
+
+class _JobError(Exception):
+    """A bad job description (one line)."""
+
+
+def _bake_backend(name):
+    """'numpy' or the render function of a BACKENDS entry; clear error when unavailable."""
+    n = "numpy" if name is None else str(name).strip().lower()
+    if n == "numpy":
+        return "numpy", "numpy"
+    known = ("numpy", "osl", "glsl")
+    if n not in BACKENDS:
+        if n in known:
+            raise _JobError(f"backend '{n}' is not available (available: "
+                            f"{', '.join(BACKENDS)})")
+        raise _JobError(f"unknown backend '{name}' (choose from {', '.join(known)})")
+    try:
+        fn = BACKENDS[n]()
+    except ImportError as ex:
+        raise _JobError(f"backend '{n}' is not available ({ex})") from None
+    return fn, n
+
+
+class _ProgressPrinter:
+    """progress(fraction, message) -> 'pptbf: NAME: 35% evaluating ...' lines on stderr."""
+
+    def __init__(self, label: str, quiet: bool = False, step: int = 5):
+        self.label, self.quiet, self.step = label, quiet, step
+        self.last = -step
+        self.word = None
+
+    def __call__(self, fraction, message):
+        if self.quiet:
+            return
+        pct = int(fraction * 100 + 1e-9)
+        word = str(message).split(" ")[0]
+        if pct >= self.last + self.step or (word != self.word and pct > self.last) or \
+                (pct == 100 and self.last < 100):
+            self.last, self.word = pct, word
+            sys.stderr.write(f"{PROG}: {self.label}: {pct:3d}% {message}\n")
+            sys.stderr.flush()
+
+
+def _job_value(job, key, kind, where):
+    v = job.get(key)
+    if v is None:
+        return None
+    if kind == "int":
+        if isinstance(v, bool) or not isinstance(v, int):
+            if isinstance(v, str) and v.strip().isdigit():
+                return int(v)
+            raise _JobError(f"{where}: '{key}' must be an integer, got {v!r}")
+        return v
+    if kind == "bool":
+        if not isinstance(v, bool):
+            raise _JobError(f"{where}: '{key}' must be true or false, got {v!r}")
+        return v
+    if kind == "str":
+        if not isinstance(v, (str, int)) or isinstance(v, bool):
+            raise _JobError(f"{where}: '{key}' must be a string, got {v!r}")
+        return str(v)
+    if kind == "outputs":
+        if isinstance(v, str) or (isinstance(v, list) and all(isinstance(x, str) for x in v)):
+            return v
+        raise _JobError(f"{where}: 'outputs' must be a list of names or a comma-separated "
+                        f"string, got {v!r}")
+    raise AssertionError(kind)
+
+
+def run_bake_job(job: dict, where: str = "bake", base_dir: str | None = None,
+                 quiet: bool = False):
+    """Run one job dict (fields JOB_FIELDS); returns the BakeResult. Errors: _JobError and
+    the core's ParamError / OutputError / BakeError."""
+    from .core import bake as bk
+    from .core.params_io import read_params
+    from .core.tables import load_tables, project_tables
+
+    if not isinstance(job, dict):
+        raise _JobError(f"{where}: a job must be a JSON object, got {type(job).__name__}")
+    unknown = [k for k in job if k not in JOB_FIELDS]
+    if unknown:
+        raise _JobError(f"{where}: unknown field '{unknown[0]}' (fields: {', '.join(JOB_FIELDS)})")
+
+    def path(p):
+        return p if base_dir is None or os.path.isabs(p) else os.path.join(base_dir, p)
+
+    preset = _job_value(job, "preset", "str", where)
+    pfile = _job_value(job, "params", "str", where)
+    if (preset is None) == (pfile is None):
+        raise _JobError(f"{where}: give exactly one of 'preset' and 'params'")
+    for key in ("size", "outputs", "out"):
+        if job.get(key) is None:
+            raise _JobError(f"{where}: missing '{key}'")
+    size = _job_value(job, "size", "int", where)
+    outputs = _job_value(job, "outputs", "outputs", where)
+    out = path(_job_value(job, "out", "str", where))
+    source = find_preset(preset) if preset is not None else path(pfile)
+    params = read_params(source)
+    name = _job_value(job, "name", "str", where)
+    if name is None:
+        name = preset if preset is not None else os.path.splitext(os.path.basename(source))[0]
+    backend, backend_name = _bake_backend(_job_value(job, "backend", "str", where))
+    tables_dir = _job_value(job, "tables", "str", where)
+    tables = load_tables(path(tables_dir)) if tables_dir else project_tables()
+    kw = dict(name=name)
+    for key, kind in (("domain", "str"), ("tile_rows", "int"), ("aa_samples", "int")):
+        val = _job_value(job, key, kind, where)
+        if val is not None:
+            kw[key] = val
+    label = where if where != "bake" else name
+    result = bk.bake(params, size, outputs, out,
+                     template=_job_value(job, "template", "str", where) or bk.DEFAULT_TEMPLATE,
+                     fmt=_job_value(job, "format", "str", where) or "exr",
+                     depth=_job_value(job, "depth", "str", where),
+                     seamless=bool(_job_value(job, "seamless", "bool", where)),
+                     backend=backend, tables=tables,
+                     progress=_ProgressPrinter(label, quiet), **kw)
+    result.backend = backend_name
+    return result
+
+
+def _report(result, name):
+    moved = result.moved
+    if result.seamless:
+        if moved:
+            parts = [f"{k} {_num(a)} -> {_num(b)}" for k, (a, b) in moved.items()]
+            print(f"{PROG}: {name}: seamless: moved " + ", ".join(parts))
+        else:
+            print(f"{PROG}: {name}: seamless: no parameter moved")
+    for label, path in result.files.items():
+        st = result.stats.get(label, {})
+        extra = ""
+        if "white_fraction" in st:
+            extra = f" (coverage {st['coverage']:.6g}: white fraction {st['white_fraction']:.6f})"
+        elif "mean" in st:
+            extra = f" (coverage {st['coverage']:.6g}: mean {st['mean']:.6f})"
+        print(f"{PROG}: wrote {path}{extra}")
+    depth = result.depth if isinstance(result.depth, str) else f"{result.depth}-bit"
+    print(f"{PROG}: baked {name} ({result.size}x{result.size}, {result.backend}, {result.format} "
+          f"{depth}, {len(result.files)} files) in {result.seconds:.1f} s")
+    sys.stdout.flush()
+
+
+def _num(x) -> str:
+    return f"{float(x):.6g}"
+
+
+def _args_job(args) -> dict:
+    job = {}
+    for key in JOB_FIELDS:
+        val = getattr(args, key, None)
+        if val is not None:
+            job[key] = val
+    return job
+
+
+def _load_jobs(path):
+    import json
+    try:
+        with open(path, encoding="utf-8-sig") as f:
+            doc = json.load(f)
+    except FileNotFoundError:
+        raise ParamError("cannot read jobs file: no such file", file=path) from None
+    except IsADirectoryError:
+        raise ParamError("cannot read jobs file: it is a folder", file=path) from None
+    except json.JSONDecodeError as ex:
+        raise ParamError(f"not valid JSON: {ex.msg} (column {ex.colno})", file=path,
+                         line=ex.lineno) from None
+    except (OSError, UnicodeDecodeError) as ex:
+        raise ParamError(f"cannot read jobs file: {getattr(ex, 'strerror', None) or ex}",
+                         file=path) from None
+    if isinstance(doc, dict) and set(doc) == {"jobs"}:
+        doc = doc["jobs"]
+    if not isinstance(doc, list):
+        raise ParamError("a jobs file holds a JSON list of jobs", file=path)
+    if not doc:
+        raise ParamError("the jobs list is empty", file=path)
+    return doc
+
+
+def cmd_bake(args) -> int:
+    from .core.bake import BakeCancelled, BakeError
+    errors = (_JobError, BakeError, ParamError, OutputError, ValueError)
+    if args.jobs is None:
+        missing = [f"--{k}" for k in ("size", "outputs", "out") if getattr(args, k) is None]
+        if missing:
+            _fail(f"bake needs {', '.join(missing)} (see 'python -m addon bake --help')")
+        job = _args_job(args)
+        name = args.name or (args.preset if args.preset else
+                             os.path.splitext(os.path.basename(args.params))[0])
+        try:
+            result = run_bake_job(job, quiet=args.quiet)
+        except BakeCancelled:
+            _fail("bake cancelled")
+        except errors as ex:
+            _fail(str(ex))
+        _report(result, name)
+        return 0
+
+    given = [f"--{k.replace('_', '-')}" for k in JOB_FIELDS
+             if k not in ("preset", "params") and getattr(args, k, None) is not None]
+    if given:
+        _fail(f"--jobs cannot be combined with {', '.join(given)} (put them in the jobs file)")
+    jobs = _load_jobs(args.jobs)
+    base = os.path.dirname(os.path.abspath(args.jobs))
+    failed = []
+    for i, job in enumerate(jobs, 1):
+        where = f"job {i}"
+        label = None
+        if isinstance(job, dict):
+            label = job.get("name") or job.get("preset")
+            if not label and job.get("params"):
+                label = os.path.splitext(os.path.basename(str(job["params"])))[0]
+        tag = f"{where} ({label})" if label else where
+        try:
+            result = run_bake_job(job, where=tag, base_dir=base, quiet=args.quiet)
+        except errors as ex:
+            msg = " ".join(str(ex).split())
+            if not msg.startswith(tag):
+                msg = f"{tag}: {msg}"
+            sys.stderr.write(f"{PROG}: error: {msg}\n")
+            sys.stderr.flush()
+            failed.append(i)
+            continue
+        except (BakeCancelled, KeyboardInterrupt):
+            raise
+        except Exception as ex:   # noqa: BLE001 - a failing job must not stop the others
+            sys.stderr.write(f"{PROG}: error: {tag}: {type(ex).__name__}: "
+                             f"{' '.join(str(ex).split())}\n")
+            sys.stderr.flush()
+            failed.append(i)
+            continue
+        _report(result, tag)
+    if failed:
+        _fail(f"{len(failed)} of {len(jobs)} jobs failed (job {', '.join(map(str, failed))})")
+    print(f"{PROG}: {len(jobs)} jobs baked")
+    return 0
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -197,3 +538,8 @@ def main(argv=None) -> int:
         _fail(f"{where}{ex.strerror or ex}")
     except KeyboardInterrupt:
         _fail("interrupted")
+    except Exception as ex:  # noqa: BLE001 - the bake engine's own errors
+        from .core.bake import BakeCancelled, BakeError
+        if isinstance(ex, (BakeError, BakeCancelled)):
+            _fail(str(ex))
+        raise

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import pointprocess, prng, tilings
+from . import periodic, pointprocess, prng, tilings
 from .cellular import cellular_value
 from .kernel_params import KernelParams, tiling_info, to_kernel
 from .mathf import F32, PI_F, cell_distance, clamp01, first_argmin, window_norm
@@ -29,7 +29,8 @@ def _tables(tables):
 
 # --- §2.5 value noise, §3 domain transform ---------------------------------------------------------
 
-def _cnoise2d(perm, noise, x, y):
+def _cnoise2d(perm, noise, x, y, wrap=None):
+    """Value noise (spec §2.5); ``wrap = (L, ox, oy)``: lattice indices taken mod L (periodic mode)."""
     fx = np.floor(x)
     fy = np.floor(y)
     i = fx.astype(np.int32)
@@ -46,12 +47,18 @@ def _cnoise2d(perm, noise, x, y):
     def mix(p, q, w):  # llvmpipe evaluates mix as p + w (q - p) (spec §2.5)
         return p + w * (q - p)
 
-    a0 = mix(inoise(i, j), inoise(i, j + 1), ty)
-    a1 = mix(inoise(i + 1, j), inoise(i + 1, j + 1), ty)
+    if wrap is None:
+        i0, i1, j0, j1 = i, i + 1, j, j + 1
+    else:
+        L, ox, oy = wrap
+        i0, i1 = (periodic.wrap(k, L, ox).astype(np.int32) for k in (i, i.astype(np.int64) + 1))
+        j0, j1 = (periodic.wrap(k, L, oy).astype(np.int32) for k in (j, j.astype(np.int64) + 1))
+    a0 = mix(inoise(i0, j0), inoise(i0, j1), ty)
+    a1 = mix(inoise(i1, j0), inoise(i1, j1), ty)
     return mix(a0, a1, tx)
 
 
-def transform(kp: KernelParams, perm, noise, u, v, zoom, shift):
+def transform(kp: KernelParams, perm, noise, u, v, zoom, shift, period=None):
     """(u, v) -> domain point q (spec §3): shift, turbulence, rotation, x-rescale, zoom, +100."""
     zoom = F32(zoom)
     x0 = u + F32(shift[0])
@@ -65,8 +72,9 @@ def transform(kp: KernelParams, perm, noise, u, v, zoom, shift):
             nx, ny = nx * k, ny * k
         if m > 0:
             amp = amp * kp.turb_g
-        X = X + amp * _cnoise2d(perm, noise, nx + F32(2), ny)
-        Y = Y + amp * _cnoise2d(perm, noise, nx, ny + F32(5))
+        wx, wy = (None, None) if period is None else (period.noise_wrap(m) or (None, None))
+        X = X + amp * _cnoise2d(perm, noise, nx + F32(2), ny, wx)
+        Y = Y + amp * _cnoise2d(perm, noise, nx, ny + F32(5), wy)
     ca = np.cos(-kp.alpha)
     sa = np.sin(-kp.alpha)
     x = F32(100) + ((X * ca + Y * sa) / kp.rescale_x) * zoom
@@ -87,7 +95,7 @@ class _PointData:
     """Per-key, per-point quantities that do not depend on the pixel."""
 
     def __init__(self, kp: KernelParams, perm, pts, need_features: bool):
-        _, d1, d2 = _window_draws(perm, pts.px, pts.py)
+        _, d1, d2 = _window_draws(perm, *pts.seed_positions())
         self.rho = _HALF * d1 + _HALF
         span = F32(kp.jmax - kp.jmin)
         self.J = np.int32(kp.jmin) + np.trunc(span * (_HALF * d2 + _HALF)).astype(np.int32)
@@ -100,7 +108,8 @@ class _PointData:
     @staticmethod
     def _feature_draws(kp, perm, pts, jcap):
         U = prng.to_u32_bits
-        state = prng.seeding(perm, U(pts.px * F32(15) + F32(2)), U(pts.py * F32(15) + F32(5)))
+        spx, spy = pts.seed_positions()
+        state = prng.seeding(perm, U(spx * F32(15) + F32(2)), U(spy * F32(15) + F32(5)))
         shape = pts.px.shape + (jcap,)
         a, pr, lx, ly, cg, sg, b = (np.zeros(shape, F32) for _ in range(7))
         wc = kp.correlation
@@ -139,15 +148,15 @@ def _classical_window(kp, F, rN):
     return clamp01(G.astype(F32))
 
 
-def _evaluate_chunk(kp: KernelParams, perm, noise, u, v, zoom, shift):
-    qx, qy = transform(kp, perm, noise, u, v, zoom, shift)
+def _evaluate_chunk(kp: KernelParams, perm, noise, u, v, zoom, shift, period=None):
+    qx, qy = transform(kp, perm, noise, u, v, zoom, shift, period)
     tinfo = tiling_info(kp.tiling)
     base, N = tinfo[0], tinfo[3]
     a, b, sx, sy = tilings.cell_class(base, N, qx, qy)
     key = ((a + (1 << 23)) << 40) | ((b + (1 << 23)) << 16) | (sx << 8) | sy
     _, first, kid = np.unique(key, return_index=True, return_inverse=True)
     kid = kid.reshape(-1).astype(np.intp)
-    pts = pointprocess.build(perm, tinfo, kp.jitter, a[first], b[first], sx[first], sy[first])
+    pts = pointprocess.build(perm, tinfo, kp.jitter, a[first], b[first], sx[first], sy[first], period)
     bomb = kp.bomb
     need_features = bomb in (1, 2, 3, 4)
     pdata = _PointData(kp, perm, pts, need_features)
@@ -291,9 +300,18 @@ def _evaluate_chunk(kp: KernelParams, perm, noise, u, v, zoom, shift):
     return vv, random
 
 
-def evaluate(params, u, v, zoom, tables=None, shift=(10.0, 10.0)):
-    """PPTBF and per-cell random value at normalised coordinates (u, v) (float32 arrays)."""
+def evaluate(params, u, v, zoom, tables=None, shift=(10.0, 10.0), period=None):
+    """PPTBF and per-cell random value at normalised coordinates (u, v) (float32 arrays).
+
+    ``period``: None (the reference, bit for bit), or a ``periodic.Period`` (or a
+    ``(px, py)`` pair of domain-lattice periods): every hash input is wrapped onto the
+    canonical copy of its cell, the geometry is not, so the result is continuous and
+    periodic in the domain (see ``periodic.py``; ``periodic.uv_period`` gives the
+    period that makes the UV square tile).
+    """
     kp = params if isinstance(params, KernelParams) else to_kernel(params)
+    if period is not None:
+        period = periodic.Period.of(period)
     perm, noise = _tables(tables)
     u = np.asarray(u, dtype=F32)
     v = np.asarray(v, dtype=F32)
@@ -304,7 +322,7 @@ def evaluate(params, u, v, zoom, tables=None, shift=(10.0, 10.0)):
     out_r = np.empty(uf.size, F32)
     for start in range(0, uf.size, CHUNK):
         sl = slice(start, start + CHUNK)
-        out_v[sl], out_r[sl] = _evaluate_chunk(kp, perm, noise, uf[sl], vf[sl], zoom, shift)
+        out_v[sl], out_r[sl] = _evaluate_chunk(kp, perm, noise, uf[sl], vf[sl], zoom, shift, period)
     return out_v.reshape(shape), out_r.reshape(shape)
 
 

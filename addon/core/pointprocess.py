@@ -17,13 +17,28 @@ _K = F32(0.2) * F32(0.9)  # fl(0.2*0.9) = 0.17999999: the compiled kernel folds 
 _HALF = F32(0.5)
 
 
+_FIELDS = ("px", "py", "cx", "cy", "hx", "hy", "valid")
+
+
 class Points:
-    """Point arrays of shape (K, n): position, cell centre, cell half-size, validity."""
+    """Point arrays of shape (K, n): position, cell centre, cell half-size, validity.
 
-    __slots__ = ("px", "py", "cx", "cy", "hx", "hy", "valid")
+    ``hpx, hpy``: the positions the window and feature seeds hash (spec §5.1, §6.1);
+    None (the default) means ``px, py``. Only the periodic mode sets them (the
+    canonical copy of each point, see ``periodic.py``).
+    """
 
-    def __init__(self, px, py, cx, cy, hx, hy, valid):
+    __slots__ = _FIELDS + ("hpx", "hpy")
+
+    def __init__(self, px, py, cx, cy, hx, hy, valid, hpx=None, hpy=None):
         self.px, self.py, self.cx, self.cy, self.hx, self.hy, self.valid = px, py, cx, cy, hx, hy, valid
+        self.hpx, self.hpy = hpx, hpy
+
+    def seed_positions(self):
+        """(x, y) hashed by the window and feature seeds."""
+        if self.hpx is None:
+            return self.px, self.py
+        return self.hpx, self.hpy
 
     def arrays(self):
         return (self.px, self.py, self.cx, self.cy, self.hx, self.hy)
@@ -142,8 +157,13 @@ def relax(pts: Points, Cx, Cy, Hx, Hy, iterations: int) -> None:
     pts.px, pts.py = gx, gy
 
 
-def build(perm, kp_tiling, jitter, a, b, qx, qy) -> Points:
-    """All points around unit squares (a, b) / sub-squares (qx, qy): compacted, jitter-blended."""
+def build(perm, kp_tiling, jitter, a, b, qx, qy, period=None) -> Points:
+    """All points around unit squares (a, b) / sub-squares (qx, qy): compacted, jitter-blended.
+
+    ``period`` (a ``periodic.Period``): the periodic mode, see ``_build_periodic``.
+    """
+    if period is not None:
+        return _build_periodic(perm, kp_tiling, jitter, a, b, qx, qy, period)
     base, psi, D, N, nrelax, rxy = kp_tiling
     cx, cy, hx, hy = tilings.pavement(perm, base, D, N, rxy, a, b, qx, qy)
     if nrelax == 0:
@@ -157,10 +177,57 @@ def build(perm, kp_tiling, jitter, a, b, qx, qy) -> Points:
             relax(sub, Cx, Cy, Hx, Hy, nrelax)
             sub.valid = sub.valid & _inside(sub.px, sub.py, Cx - Hx, Cx + Hx, Cy - Hy, Cy + Hy)
             parts.append(sub)
-        pts = Points(*(np.concatenate([getattr(p, f) for p in parts], axis=1) for f in Points.__slots__))
+        pts = Points(*(np.concatenate([getattr(p, f) for p in parts], axis=1) for f in _FIELDS))
     pts = pts.compact()
     j = F32(jitter)
     one_minus = F32(1) - j
     pts.px = pts.px * j + pts.cx * one_minus
     pts.py = pts.py * j + pts.cy * one_minus
     return pts
+
+
+def _build_periodic(perm, kp_tiling, jitter, a, b, qx, qy, period) -> Points:
+    """``build`` with every hash taken from the canonical copy of its cell (periodic.py).
+
+    Point sets, relaxation and the jitter blend run on canonical cells (relaxation in
+    the canonical frame of the relaxed cell), the blended canonical positions become
+    the seed positions ``hpx, hpy``, and the geometry is translated by each cell's
+    integer shift into the frame of the key.
+    """
+    base, psi, D, N, nrelax, rxy = kp_tiling
+    cx, cy, hx, hy, tx, ty = tilings.pavement_periodic(perm, base, D, N, rxy, a, b, qx, qy, period)
+    if nrelax == 0:
+        pts = pointset(perm, cx, cy, hx, hy, psi)
+        sx = np.repeat(tx, 4, axis=1)
+        sy = np.repeat(ty, 4, axis=1)
+    else:
+        parts, sxs, sys_ = [], [], []
+        for k in range(9):
+            Cx, Cy, Hx, Hy = (t[:, k:k + 1] for t in (cx, cy, hx, hy))
+            ak, bk, qxk, qyk = tilings.cell_class(base, N, Cx[:, 0], Cy[:, 0])
+            scx, scy, shx, shy, stx, sty = tilings.pavement_periodic(perm, base, D, N, rxy, ak, bk,
+                                                                     qxk, qyk, period)
+            sub = pointset(perm, scx, scy, shx, shy, psi)
+            # sub-cells' canonical copies -> the canonical frame of cell k
+            rx_, ry_ = np.repeat(stx, 4, axis=1), np.repeat(sty, 4, axis=1)
+            sub.px, sub.cx = sub.px + rx_, sub.cx + rx_
+            sub.py, sub.cy = sub.py + ry_, sub.cy + ry_
+            relax(sub, Cx, Cy, Hx, Hy, nrelax)
+            sub.valid = sub.valid & _inside(sub.px, sub.py, Cx - Hx, Cx + Hx, Cy - Hy, Cy + Hy)
+            parts.append(sub)
+            sxs.append(np.broadcast_to(tx[:, k:k + 1], sub.px.shape))
+            sys_.append(np.broadcast_to(ty[:, k:k + 1], sub.px.shape))
+        pts = Points(*(np.concatenate([getattr(p, f) for p in parts], axis=1) for f in _FIELDS))
+        sx = np.concatenate(sxs, axis=1)
+        sy = np.concatenate(sys_, axis=1)
+    order = np.argsort(~pts.valid, axis=1, kind="stable")
+    n = max(int(pts.valid.sum(axis=1).max(initial=1)), 1)
+    order = order[:, :n]
+    take = lambda arr: np.take_along_axis(arr, order, axis=1)  # noqa: E731
+    px, py, pcx, pcy, phx, phy = (take(arr) for arr in pts.arrays())
+    valid, sx, sy = take(pts.valid), take(sx), take(sy)
+    j = F32(jitter)
+    one_minus = F32(1) - j
+    hpx = px * j + pcx * one_minus
+    hpy = py * j + pcy * one_minus
+    return Points(hpx + sx, hpy + sy, pcx + sx, pcy + sy, phx, phy, valid, hpx, hpy)

@@ -195,3 +195,88 @@ def _pave(perm, D, rxy, a, b):
     cx = ((xc + o) + eL) + hx
     cy = (yr + eB) + hy
     return cx, cy, hx, hy
+
+
+# --- periodic mode (addon/core/periodic.py) -------------------------------------------------------
+
+def _home_rows(table, den: int):
+    """Re-express tabulated offsets relative to each cell's home unit square.
+
+    ``table[0]`` (x1) is ``fl(num / den)`` with ``num`` a small half-integer; the home
+    offset is ``k = floor(num / den)`` and the local offset ``fl((num - k den) / den)``,
+    so every key that sees a cell gets the same (home, local offset).
+    """
+    x1 = table.astype(np.float64)
+    num = np.round(x1 * den * 2) / 2
+    if not np.array_equal((num.astype(F32) / F32(den)).astype(F32), table):
+        raise AssertionError("tiling table offsets are not small rationals")  # pragma: no cover
+    k = np.floor(num / den)
+    local = ((num - k * den).astype(F32) / F32(den)).astype(F32)
+    return k.astype(np.int64), local
+
+
+@lru_cache(maxsize=None)
+def _periodic_table(base: int, N: int):
+    """(kx, lx, x2, ky, ly, y2, hx, hy), each (ncls, 9), and the sub-division m."""
+    if base == PAVED:
+        (x1, x2, y1, y2, hx, hy), m = _paved_table(N)
+        den = 2 * N
+    elif base == PAVEB:
+        (x1, x2, y1, y2, hx, hy), m = _paveb_table()
+        den = 5
+    else:
+        (x1, x2, y1, y2, hx, hy), m = _pavec_table()
+        den = 4
+    kx, lx = _home_rows(x1, den)
+    ky, ly = _home_rows(y1, den)
+    return (kx, lx, x2, ky, ly, y2, hx, hy), m
+
+
+def pavement_periodic(perm, base, D, N, rxy, a, b, qx, qy, period):
+    """``pavement`` of the periodic mode: canonical cells and their integer shifts.
+
+    Returns cx, cy, hx, hy (K, 9) of the canonical copy of each cell (hash inputs
+    and point sets are computed there) and tx, ty (K, 9), float32 integers: the
+    cell in the frame of the key (a, b) is the canonical one translated by (tx, ty).
+    """
+    if base == PAVE:
+        return _pave_periodic(perm, D, rxy, a, b, period)
+    (kx, lx, x2, ky, ly, y2, hx, hy), m = _periodic_table(base, N)
+    cls = (qy * m + qx).astype(np.intp)
+    hxi = a.astype(np.int64)[:, None] + kx[cls]
+    hyi = b.astype(np.int64)[:, None] + ky[cls]
+    wx = period.wrap_x(hxi)
+    wy = period.wrap_y(hyi)
+    cx = (wx.astype(F32) + lx[cls]) + x2[cls]
+    cy = (wy.astype(F32) + ly[cls]) + y2[cls]
+    return cx, cy, hx[cls], hy[cls], (hxi - wx).astype(F32), (hyi - wy).astype(F32)
+
+
+def _pave_periodic(perm, D, rxy, a, b, period):
+    rx, ry = F32(rxy[0]), F32(rxy[1])
+    ii = np.array([-1, 0, 1] * 3, dtype=np.int64)
+    jj = np.repeat(np.array([-1, 0, 1], dtype=np.int64), 3)
+    Xc = a.astype(np.int64)[:, None] + ii[None, :]
+    Yr = b.astype(np.int64)[:, None] + jj[None, :]
+    Xw, Xw1 = period.wrap_x(Xc), period.wrap_x(Xc + 1)
+    Yw, Yw1 = period.wrap_y(Yr), period.wrap_y(Yr + 1)
+    xc = Xw.astype(F32)
+    yr = Yw.astype(F32)
+    # the canonical row index is >= 0 (origins >= 0): its offset is the plain remainder
+    o = (np.mod(Yw, D).astype(F32)) / F32(D)
+    half = F32(0.5)
+    if rx == 0 and ry == 0:
+        zero = np.zeros_like(xc)
+        eL = eB = eR = eT = zero
+    else:
+        U = prng.to_u32_bits
+        y10 = U(yr + F32(10))
+        eL = (_nu(perm, U(xc + F32(5)), y10) * rx) * half
+        eB = (_nu(perm, np.full_like(y10, 3), y10) * ry) * half
+        eR = (_nu(perm, U(Xw1.astype(F32) + F32(5)), y10) * rx) * half
+        eT = (_nu(perm, np.full_like(y10, 3), U(Yw1.astype(F32) + F32(10))) * ry) * half
+    hx = half * ((eR + F32(1)) - eL)
+    hy = half * ((eT + F32(1)) - eB)
+    cx = ((xc + o) + eL) + hx
+    cy = (yr + eB) + hy
+    return cx, cy, hx, hy, (Xc - Xw).astype(F32), (Yr - Yw).astype(F32)
