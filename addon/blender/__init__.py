@@ -9,7 +9,9 @@ reverse order. To add one::
     _modules = [nodes]
 """
 
-_modules = []
+from . import node, preferences, preview
+
+_modules = [preferences, preview, node]
 
 # Modules registered by the last register() call, in registration order.
 _registered = []

@@ -1,0 +1,173 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The "PPTBF Texture" shader node (Add > Texture), see docs/node.md.
+
+A ``ShaderNodeCustomGroup``: its sockets and inner group come from the schema
+(``node_tree.build_inner_group``), the enum parameters are dropdowns in the node body,
+the preview image and the equalisation curve are kept up to date by ``preview``.
+"""
+
+from __future__ import annotations
+
+import traceback
+
+import bpy
+
+from . import node_tree as nt
+from . import preview
+
+__all__ = ["ShaderNodePPTBFTexture", "register", "unregister"]
+
+
+def _on_enum(self, context):
+    try:
+        if self.node_tree is None:
+            return
+        if _shared(self):
+            preview.make_single_user(self)
+        params = preview.node_params(self)
+        nt.set_enum_inputs(self.node_tree, {p.name: params[p.name] for p in nt.ENUM_PARAMS})
+        preview.mark_dirty()
+        if bpy.app.background:
+            preview.request(self, sync=True, full=False)
+    except Exception:
+        traceback.print_exc()
+
+
+def _enum_property(p):
+    items = [(ident, label, desc, value) for value, ident, label, desc in p.choices]
+    return bpy.props.EnumProperty(name=p.label, description=p.description, items=items,
+                                  default=p.choice(int(p.default))[1], update=_on_enum)
+
+
+def _shared(node) -> bool:
+    """Whether another PPTBF node uses the same inner group."""
+    tree = node.node_tree
+    if tree is None:
+        return False
+    count = 0
+    for _t, other in preview.iter_nodes():
+        if other.node_tree == tree:
+            count += 1
+            if count > 1:
+                return True
+    return False
+
+
+class ShaderNodePPTBFTexture(bpy.types.ShaderNodeCustomGroup):
+    """Point Process Texture Basis Function (Guehl et al. 2020): cellular, stochastic and
+    structured patterns from a point process, windows and feature kernels"""
+
+    bl_idname = preview.NODE_IDNAME
+    bl_label = "PPTBF Texture"
+    bl_width_default = 200
+    bl_width_min = 140
+
+    preview_signature: bpy.props.StringProperty(
+        name="Preview Signature", options={'HIDDEN'},
+        description="Parameters (and size) the preview image was rendered with")
+    curve_signature: bpy.props.StringProperty(
+        name="Curve Signature", options={'HIDDEN'},
+        description="Parameters and coverage the equalisation curve was built for")
+
+    @classmethod
+    def poll(cls, ntree):
+        return ntree.bl_idname == "ShaderNodeTree"
+
+    def init(self, context):
+        image = preview.new_image()
+        tree = nt.build_inner_group(image)
+        self.node_tree = tree
+        nt.set_enum_inputs(tree, {p.name: int(p.default) for p in nt.ENUM_PARAMS})
+        # The sample, curve and quick preview now: never pink, never black.
+        preview.request(self, sync=True, full=False)
+        preview.mark_dirty()
+
+    def copy(self, node):
+        tree = node.node_tree
+        if tree is None:
+            return
+        new = tree.copy()
+        img = nt.inner_image(tree)
+        if img is not None:
+            nt.set_inner_image(new, img.copy())
+        self.node_tree = new
+
+    def free(self):
+        tree = self.node_tree
+        if tree is None or tree.library is not None:
+            return
+        for _t, other in preview.iter_nodes():
+            if other != self and other.node_tree == tree:
+                return            # still used elsewhere
+        # (user counts are not reliable here: a custom group node assigned in init() counts
+        # twice, so what still uses the group or image is looked up)
+        img = nt.inner_image(tree)
+        self.node_tree = None
+        if tree.get(nt.TAG) == "inner":
+            bpy.data.node_groups.remove(tree)
+        if img is not None and img.library is None and img.get(nt.TAG) == "preview" \
+                and not any(nt.inner_image(g) == img for g in bpy.data.node_groups
+                            if g.get(nt.TAG) == "inner"):
+            bpy.data.images.remove(img)
+        nt.collect_garbage()
+
+    def update(self):
+        tree = self.node_tree
+        vec = self.inputs.get("Vector")
+        if tree is None or vec is None:
+            return
+        linked = vec.is_linked
+        if nt.vector_is_linked(tree) != linked:
+            nt.set_vector_linked(tree, linked)
+
+    def draw_buttons(self, context, layout):
+        col = layout.column(align=True)
+        for p in nt.ENUM_PARAMS:
+            col.prop(self, p.name, text="")
+
+    def draw_buttons_ext(self, context, layout):
+        col = layout.column()
+        for p in nt.ENUM_PARAMS:
+            col.prop(self, p.name)
+        size = preview._preview_size_of(self)
+        if size:
+            col.label(text=f"Preview: {size} x {size}", icon='IMAGE_DATA')
+
+
+ShaderNodePPTBFTexture.__annotations__.update(
+    {p.name: _enum_property(p) for p in nt.ENUM_PARAMS})
+
+
+def _menu_draw(self, context):
+    tree = getattr(context.space_data, "edit_tree", None) if context.space_data else None
+    if tree is not None and tree.bl_idname != "ShaderNodeTree":
+        return
+    op_id = getattr(self, "main_operator_id", "node.add_node")
+    props = self.layout.operator(op_id, text="PPTBF Texture")
+    props.type = preview.NODE_IDNAME
+    if hasattr(props, "use_transform"):
+        props.use_transform = getattr(self, "use_transform", True)
+
+
+# Add menu (4.2 .. 5.x) and, where it exists, the Swap menu (5.0).
+_MENUS = ("NODE_MT_category_shader_texture", "NODE_MT_shader_node_texture_swap")
+_appended = []
+
+
+def register():
+    bpy.utils.register_class(ShaderNodePPTBFTexture)
+    for name in _MENUS:
+        menu = getattr(bpy.types, name, None)
+        if menu is not None:
+            menu.append(_menu_draw)
+            _appended.append(menu)
+
+
+def unregister():
+    while _appended:
+        menu = _appended.pop()
+        try:
+            menu.remove(_menu_draw)
+        except Exception:
+            pass
+    bpy.utils.unregister_class(ShaderNodePPTBFTexture)

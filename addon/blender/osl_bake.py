@@ -1,0 +1,268 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Bake the OSL PPTBF (``osl/pptbf.osl``) with Cycles into float32 arrays.
+
+Used by the tests (OSL against the oracle and the numpy evaluator) and the benchmarks.
+Everything happens in the current bpy session, in a temporary scene that is removed
+afterwards (the user's scenes are not touched).
+
+Pixel sampling. A Cycles bake evaluates each pixel once per sample at the position the
+baker rasterises for it: with 1 sample that is the pixel centre plus a fixed nudge of
+(0.001, 0.002) pixel (Blender's bake rasteriser subtracts 0.5 + 0.001 / 0.5 + 0.002 from
+the UV-to-pixel mapping so that pixel-aligned UV edges are not hit exactly; measured:
+baking the UV gives u = (i + 0.501)/N, v = (j + 0.502)/N at pixel (i, j), no jitter).
+The reference samples (u, v) = (i/N, j/N) with no half-pixel offset. To make the bake
+sample exactly that point, the UV goes through ``floor(UV * N) / N`` (Vector Math nodes)
+before the script node: floor(UV*N) = i robustly (0.5 px margin against interpolation
+error), and i/N is then the correctly rounded float32 quotient, i.e. the reference's
+fl(i)/fl(N) bit for bit. Returned arrays are indexed [j, i] (row j = v index; Blender
+images store row 0 at the bottom, so ``pixels`` reshaped to (N, N, 4) is already [j, i]).
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+import time
+
+import numpy as np
+
+import bpy
+
+__all__ = ["bake_osl", "bake_script", "bake_voronoi", "prepare_osl_dir", "OSL_DIR", "PARAM_SOCKETS"]
+
+OSL_DIR = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "osl"))
+SHADER_FILE = "pptbf.osl"
+
+# The 28 parameter sockets of the script node, in file order (= schema names).
+PARAM_SOCKETS = (
+    "tiling_type", "jittering", "resolution", "rotation", "aspect_ratio",
+    "turbulence_amplitude", "turbulence_gain", "turbulence_frequency", "window_shape",
+    "window_arity", "window_larp", "window_norm", "window_smoothness", "window_blend",
+    "window_sigwcell", "feature_bombing", "feature_norm", "feature_correlation",
+    "feature_aniso", "feature_min_kernels", "feature_max_kernels", "feature_sigcos",
+    "feature_sigcosvar", "feature_frequency", "feature_phase", "feature_thickness",
+    "feature_curvature", "feature_orientation",
+)
+
+_exposed = False
+
+
+def _expose():
+    """Make Cycles' OSL compiler and oslquery importable (bpy as a module)."""
+    global _exposed
+    if not _exposed:
+        fn = getattr(bpy.utils, "expose_bundled_modules", None)
+        if fn is not None:
+            fn()
+        _exposed = True
+
+
+def prepare_osl_dir(tables=None, osl_dir=None) -> str:
+    """The folder holding pptbf.osl and its headers.
+
+    ``tables=None``: ``osl_dir`` (default: the project's ``osl/``) as it is. Otherwise a
+    temporary copy whose ``pptbf_tables.h`` holds ``tables`` (e.g. the authors' tables for
+    the tests); the caller may delete it (``shutil.rmtree``).
+    """
+    src = OSL_DIR if osl_dir is None else os.fspath(osl_dir)
+    if tables is None:
+        return src
+    from ..core.osl_tables import tables_header
+    dst = tempfile.mkdtemp(prefix="pptbf_osl_")
+    for name in os.listdir(src):
+        if name.endswith((".osl", ".h")) and name != "pptbf_tables.h":
+            shutil.copyfile(os.path.join(src, name), os.path.join(dst, name))
+    with open(os.path.join(dst, "pptbf_tables.h"), "w", encoding="ascii") as f:
+        f.write(tables_header(tables))
+    return dst
+
+
+def _compile_script_node(node, path):
+    _expose()
+    import cycles.osl   # noqa: needs the bundled oslquery / OpenImageIO
+
+    messages = []
+
+    def report(kind, msg):
+        messages.append((set(kind), msg))
+
+    node.mode = 'EXTERNAL'
+    node.filepath = path
+    ok = cycles.osl.update_script_node(node, report)
+    errors = [m for k, m in messages if 'ERROR' in k]
+    if errors or not ok:
+        raise RuntimeError(f"OSL compilation of {path} failed: " + "; ".join(errors or ["see stderr"]))
+
+
+def _plane(name):
+    me = bpy.data.meshes.new(name)
+    me.from_pydata([(-1, -1, 0), (1, -1, 0), (1, 1, 0), (-1, 1, 0)], [], [(0, 1, 2, 3)])
+    uv = me.uv_layers.new(name="UVMap")
+    for loop, co in zip(uv.data, ((0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0))):
+        loop.uv = co
+    me.update()
+    return me
+
+
+def _bake_material(size, build, margin=0):
+    """Bake the emission colour returned by ``build(node_tree, uv_socket)`` into a float image.
+
+    Returns ``(pixels float32 (size, size, 4) [j, i], bake operator seconds)``. Everything
+    is created in a temporary scene and removed afterwards.
+    """
+    size = int(size)
+    tag = "PPTBF_bake"
+    created = {}
+    scene = bpy.data.scenes.new(tag)
+    try:
+        scene.render.engine = 'CYCLES'
+        cyc = scene.cycles
+        cyc.device = 'CPU'
+        cyc.shading_system = True          # OSL
+        cyc.samples = 1
+        cyc.use_adaptive_sampling = False
+        cyc.use_denoising = False
+        cyc.filter_width = 0.01
+        cyc.seed = 0
+        cyc.use_animated_seed = False
+        scene.render.bake.margin = margin
+        scene.render.bake.use_clear = True
+        scene.render.bake.target = 'IMAGE_TEXTURES'
+
+        me = _plane(tag)
+        created["mesh"] = me
+        ob = bpy.data.objects.new(tag, me)
+        created["object"] = ob
+        scene.collection.objects.link(ob)
+
+        mat = bpy.data.materials.new(tag)
+        created["material"] = mat
+        mat.use_nodes = True
+        me.materials.append(mat)
+        nt = mat.node_tree
+        for n in list(nt.nodes):
+            nt.nodes.remove(n)
+        out = nt.nodes.new('ShaderNodeOutputMaterial')
+        emit = nt.nodes.new('ShaderNodeEmission')
+        emit.inputs['Strength'].default_value = 1.0
+        tc = nt.nodes.new('ShaderNodeTexCoord')
+        color = build(nt, tc.outputs['UV'])
+        nt.links.new(color, emit.inputs['Color'])
+        nt.links.new(emit.outputs[0], out.inputs['Surface'])
+
+        img = bpy.data.images.new(tag, size, size, alpha=True, float_buffer=True)
+        created["image"] = img
+        img.colorspace_settings.name = 'Non-Color'
+        tex = nt.nodes.new('ShaderNodeTexImage')
+        tex.image = img
+        tex.select = True
+        nt.nodes.active = tex
+
+        view_layer = scene.view_layers[0]
+        view_layer.objects.active = ob
+        ob.select_set(True, view_layer=view_layer)
+        with bpy.context.temp_override(scene=scene, view_layer=view_layer, active_object=ob,
+                                       object=ob, selected_objects=[ob],
+                                       selected_editable_objects=[ob]):
+            t0 = time.perf_counter()
+            res = bpy.ops.object.bake(type='EMIT', margin=margin, use_clear=True)
+            seconds = time.perf_counter() - t0
+        if 'FINISHED' not in res:
+            raise RuntimeError(f"bake failed: {res}")
+        buf = np.empty(size * size * 4, dtype=np.float32)
+        img.pixels.foreach_get(buf)
+        return buf.reshape(size, size, 4), seconds
+    finally:
+        colls = {"object": bpy.data.objects, "mesh": bpy.data.meshes,
+                 "material": bpy.data.materials, "image": bpy.data.images}
+        for key in ("object", "mesh", "material", "image"):
+            block = created.get(key)
+            if block is not None:
+                colls[key].remove(block)
+        bpy.data.scenes.remove(scene)
+
+
+def _snap_uv(nt, uv, size):
+    """floor(uv * size) / size with Vector Math nodes (see the module docstring)."""
+    mul = nt.nodes.new('ShaderNodeVectorMath')
+    mul.operation = 'MULTIPLY'
+    mul.inputs[1].default_value = (size, size, 1.0)
+    flo = nt.nodes.new('ShaderNodeVectorMath')
+    flo.operation = 'FLOOR'
+    div = nt.nodes.new('ShaderNodeVectorMath')
+    div.operation = 'DIVIDE'
+    div.inputs[1].default_value = (size, size, 1.0)
+    nt.links.new(uv, mul.inputs[0])
+    nt.links.new(mul.outputs['Vector'], flo.inputs[0])
+    nt.links.new(flo.outputs['Vector'], div.inputs[0])
+    return div.outputs['Vector']
+
+
+def bake_script(osl_path, inputs, outputs, size, snap=True, margin=0, link_vector=True):
+    """Bake up to three float outputs of the OSL shader at ``osl_path`` on the UV square.
+
+    ``inputs``: {socket name: value} for the script node; ``outputs``: up to 3 output
+    socket names, baked into R, G, B. The shader's ``Vector`` input receives the UV,
+    snapped to (i/N, j/N) when ``snap`` (see the module docstring); ``link_vector=False``
+    leaves it unlinked (the shader's default). Returns
+    ``{name: float32 (size, size) [j, i]}`` plus ``"seconds"`` (the bake operator's wall
+    time: scene sync, OSL optimisation and JIT, render; image read-back excluded).
+    """
+    if not 1 <= len(outputs) <= 3:
+        raise ValueError("1 to 3 outputs")
+    size = int(size)
+
+    def build(nt, uv):
+        script = nt.nodes.new('ShaderNodeScript')
+        _compile_script_node(script, os.fspath(osl_path))
+        for name, value in inputs.items():
+            sock = script.inputs[name]
+            sock.default_value = int(value) if sock.bl_idname == 'NodeSocketInt' else float(value)
+        if link_vector:
+            nt.links.new(_snap_uv(nt, uv, size) if snap else uv, script.inputs['Vector'])
+        comb = nt.nodes.new('ShaderNodeCombineXYZ')
+        for c, name in enumerate(outputs):
+            nt.links.new(script.outputs[name], comb.inputs[c])
+        return comb.outputs[0]
+
+    px, seconds = _bake_material(size, build, margin)
+    result = {name: np.ascontiguousarray(px[:, :, c]) for c, name in enumerate(outputs)}
+    result["seconds"] = seconds
+    return result
+
+
+def bake_voronoi(size, scale=10.0):
+    """Benchmark baseline: Blender's Voronoi Texture (Smooth F1) baked the same way.
+
+    Returns ``dict(distance=float32 (size, size), seconds=...)``.
+    """
+    def build(nt, uv):
+        vor = nt.nodes.new('ShaderNodeTexVoronoi')
+        vor.feature = 'SMOOTH_F1'
+        vor.inputs['Scale'].default_value = scale
+        nt.links.new(uv, vor.inputs['Vector'])
+        return vor.outputs['Distance']
+
+    px, seconds = _bake_material(size, build)
+    return {"distance": np.ascontiguousarray(px[:, :, 0]), "seconds": seconds}
+
+
+def bake_osl(params, size, domain_scale, tables=None, shift=(10.0, 10.0), osl_dir=None):
+    """Bake the PPTBF of ``params`` (schema names, file values) at ``size`` x ``size``.
+
+    Pixel (i, j) holds the value at (u, v) = (i/size, j/size), zoom = domain_scale /
+    resolution (``domain_scale`` = size for the paper's domain, 400 for the project's "uv"
+    domain). ``tables``: None = the project tables (the committed ``osl/pptbf_tables.h``),
+    or a tables object (``.perm``, ``.noise``) compiled into a temporary copy of the shader.
+    Returns ``dict(pptbf=float32 (size, size), random=..., seconds=bake time)``, [j, i].
+    """
+    folder = prepare_osl_dir(tables, osl_dir)
+    try:
+        inputs = {name: params[name] for name in PARAM_SOCKETS}
+        inputs.update(domain_scale=float(domain_scale), shift_x=float(shift[0]),
+                      shift_y=float(shift[1]))
+        res = bake_script(os.path.join(folder, SHADER_FILE), inputs, ("PPTBF", "Random"), size)
+        return {"pptbf": res["PPTBF"], "random": res["Random"], "seconds": res["seconds"]}
+    finally:
+        if tables is not None:
+            shutil.rmtree(folder, ignore_errors=True)

@@ -1,0 +1,62 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Add-on preferences: the resolution of the PPTBF Texture node's preview image."""
+
+from __future__ import annotations
+
+import bpy
+
+__all__ = ["PPTBFPreferences", "ADDON_ID", "preview_resolution", "get", "register", "unregister"]
+
+# The extension's package (``bl_ext.<repository>.pptbf``, or ``pptbf`` when imported directly).
+ADDON_ID = __package__.rsplit(".addon.blender", 1)[0] if __package__ else "pptbf"
+
+RESOLUTIONS = (256, 512, 1024, 2048)
+DEFAULT_RESOLUTION = 1024
+
+
+def _on_resolution(self, context):
+    from . import preview
+    preview.request_all()
+
+
+class PPTBFPreferences(bpy.types.AddonPreferences):
+    bl_idname = ADDON_ID
+
+    preview_resolution: bpy.props.EnumProperty(
+        name="Preview Resolution",
+        description="Size of the preview image of the PPTBF Texture node: what EEVEE, the "
+                    "viewport and Cycles without OSL show (a quick 128x128 preview is shown "
+                    "first after every change)",
+        items=[(str(r), f"{r} x {r}", f"{r} x {r} pixels") for r in RESOLUTIONS],
+        default=str(DEFAULT_RESOLUTION),
+        update=_on_resolution,
+    )
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.prop(self, "preview_resolution")
+
+
+def get():
+    """The preferences, or None when the add-on is not enabled through the preferences."""
+    addon = bpy.context.preferences.addons.get(ADDON_ID)
+    return getattr(addon, "preferences", None) if addon is not None else None
+
+
+def preview_resolution() -> int:
+    prefs = get()
+    if prefs is None:
+        return DEFAULT_RESOLUTION
+    try:
+        return int(prefs.preview_resolution)
+    except (TypeError, ValueError):
+        return DEFAULT_RESOLUTION
+
+
+def register():
+    bpy.utils.register_class(PPTBFPreferences)
+
+
+def unregister():
+    bpy.utils.unregister_class(PPTBFPreferences)
