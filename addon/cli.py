@@ -29,11 +29,41 @@ def _numpy_backend():
     return evaluator.render
 
 
+def _osl_backend():
+    """Cycles bakes the OSL shader, in a bpy process of its own (see addon/blender/osl_bake.py)."""
+    import importlib.util
+    if importlib.util.find_spec("bpy") is None:
+        raise ImportError("the bpy module (Blender as a Python module) is not installed")
+
+    def render(params, size, domain="uv", tables=None):
+        import subprocess
+        import sys
+        import tempfile
+        from .core import params_io, tables as tables_mod
+        root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+        with tempfile.TemporaryDirectory(prefix="pptbf-osl-") as tmp:
+            pfile = os.path.join(tmp, "params.json")
+            params_io.write_preset(pfile, params, name="cli")
+            out = os.path.join(tmp, "out.npz")
+            scale = float(size) if domain == "paper" else 400.0
+            cmd = [sys.executable, "-m", "addon.blender.osl_bake", pfile, str(size), repr(scale), out]
+            if tables is not None and tables.name != "project":
+                tables_mod.write_tables(tmp, tables)
+                cmd.append(tmp)
+            proc = subprocess.run(cmd, cwd=root, capture_output=True, text=True)
+            if proc.returncode != 0:
+                tail = (proc.stderr.strip().splitlines() or ["no output"])[-1]
+                raise RuntimeError(f"OSL bake failed: {tail}")
+            with np.load(out) as data:
+                return {"pptbf": data["pptbf"], "random": data["random"]}
+    return render
+
+
 # The one list of render backends: name -> loader returning
 # render(params, size, domain=..., tables=...) -> {"pptbf": ..., "random": ...}.
-# Later issues add "osl" and "glsl" here.
 BACKENDS = {
     "numpy": _numpy_backend,
+    "osl": _osl_backend,
 }
 
 OUTPUTS_HELP = """\

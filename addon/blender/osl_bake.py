@@ -266,3 +266,23 @@ def bake_osl(params, size, domain_scale, tables=None, shift=(10.0, 10.0), osl_di
     finally:
         if tables is not None:
             shutil.rmtree(folder, ignore_errors=True)
+
+
+def main(argv=None) -> int:
+    """``python -m addon.blender.osl_bake PARAMS.json SIZE DOMAIN_SCALE OUT.npz [TABLES_DIR]``.
+
+    The CLI's ``--backend osl`` runs this in a bpy process of its own (the CLI process may
+    hold the PyPI OpenImageIO, which must not meet Blender's bundled one).
+    """
+    import sys
+    from ..core import params_io, tables as tables_mod
+    args = sys.argv[1:] if argv is None else argv
+    params = params_io.read_params(args[0])
+    tabs = tables_mod.load_tables(args[4]) if len(args) > 4 else None
+    res = bake_osl(params, int(args[1]), float(args[2]), tables=tabs)
+    np.savez(args[3], pptbf=res["pptbf"], random=res["random"])
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
