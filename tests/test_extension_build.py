@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import importlib.util
+import json
 import subprocess
 import sys
 import zipfile
@@ -129,3 +130,61 @@ def test_install_enable_disable(built_zip: Path, tmp_path: Path):
         isolate_blender=tmp_path / "blender_user",
     )
     assert "EXTENSION-OK" in proc.stdout
+
+
+def test_installed_zip_node_renders_cycles_osl_and_eevee(built_zip: Path, tmp_path: Path, repo_root: Path):
+    """The node of the built and installed zip bakes in Cycles (OSL) = numpy, and renders in EEVEE."""
+    local = tmp_path / "extensions" / REPO_MODULE
+    local.mkdir(parents=True)
+    _ext("install-files", "--local-dir", str(local), str(built_zip), cwd=tmp_path)
+    proc = run_python(
+        f"""
+        import sys, json
+        import numpy as np
+        import bpy, addon_utils
+        sys.path.insert(0, {str(repo_root / "tests")!r})
+        import node_helpers as H
+
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+        bpy.context.preferences.extensions.repos.new(name="PPTBF test", module={REPO_MODULE!r},
+                                                     custom_directory={str(local)!r}, source='USER')
+        H.MODULE = "bl_ext.{REPO_MODULE}.pptbf"
+        H.enable(preview_resolution=256)
+        bpy.context.preferences.system.anisotropic_filter = "FILTER_0"  # llvmpipe blurs 1:1 lookups
+        pio = H.sub("addon.core.params_io"); ev = H.sub("addon.core.evaluator")
+        params = pio.read_preset({str(local / "pptbf" / "presets" / "cells.json")!r})
+        bs = H.BakeScene(size=48, osl=True)
+        node = bs.add_node()
+        H.set_params(node, params)
+        bs.connect(node.outputs["PPTBF"], node.outputs["Random"], node.outputs["Mask"])
+        px = bs.bake()
+        u, v = H.uv_grid(48)
+        ref, rnd = ev.evaluate(params, u, v, ev.domain_zoom(params, 48, "uv"))
+        ok = float(np.mean(np.abs(px[..., 0] - ref) <= 1e-4 * ref.max()))
+        ok_r = float(np.mean(np.abs(px[..., 1] - rnd) <= 1e-4))
+
+        sc = bpy.context.scene
+        cam = bpy.data.cameras.new("cam"); cam.type = "ORTHO"; cam.ortho_scale = 2.0
+        co = bpy.data.objects.new("cam", cam); co.location = (0, 0, 5)
+        sc.collection.objects.link(co); sc.camera = co
+        r = sc.render
+        engines = [e.identifier for e in r.bl_rna.properties["engine"].enum_items]
+        r.engine = "BLENDER_EEVEE" if "BLENDER_EEVEE" in engines else "BLENDER_EEVEE_NEXT"
+        r.resolution_x = r.resolution_y = 64
+        r.resolution_percentage = 100
+        sc.eevee.taa_render_samples = 1
+        sc.view_settings.view_transform = "Raw"
+        bpy.ops.render.render(write_still=False)
+        ee = H.render_result_pixels(sc)
+        pink = float(np.mean((ee[..., 0] > 0.9) & (ee[..., 1] < 0.1) & (ee[..., 2] > 0.9)))
+        print("RESULT " + json.dumps(dict(ok=ok, ok_r=ok_r, pink=pink, std=float(ee[..., 0].std()),
+                                           mask=float(np.mean(ee[..., 2] > 0.5)), coverage=params["threshold"])))
+        """,
+        cwd=tmp_path,
+        isolate_blender=tmp_path / "blender_user",
+    )
+    line = [l for l in proc.stdout.splitlines() if l.startswith("RESULT ")][-1]
+    res = json.loads(line[len("RESULT "):])
+    assert res["ok"] >= 0.999 and res["ok_r"] >= 0.999, res
+    assert res["pink"] < 0.01 and res["std"] > 0.01, res
+    assert abs(res["mask"] - res["coverage"]) < 0.05, res
