@@ -113,6 +113,8 @@ class BakeScene:
         self.object = bpy.data.objects.new("PPTBF test plane", self.mesh)
         sc.collection.objects.link(self.object)
         self.material = bpy.data.materials.new("PPTBF test material")
+        if self.material.node_tree is None:   # Blender < 5.0
+            self.material.use_nodes = True
         self.mesh.materials.append(self.material)
         tree = self.material.node_tree
         for n in list(tree.nodes):

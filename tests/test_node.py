@@ -364,6 +364,8 @@ for i in range(3):
     on["registered"] = [c.is_registered for c in classes]
     # use it a little in between: a node, an async refresh, the worker thread
     mat = bpy.data.materials.new("tmp")
+    if mat.node_tree is None:   # Blender < 5.0
+        mat.use_nodes = True
     node = mat.node_tree.nodes.new(H.NODE)
     node.inputs["Jitter"].default_value = 0.1 + 0.2 * i
     pv.request(node, sync=False, full=True)
@@ -410,6 +412,8 @@ me = H.plane()
 ob = bpy.data.objects.new("plane", me)
 scene.collection.objects.link(ob)
 mat = bpy.data.materials.new("m")
+if mat.node_tree is None:   # Blender < 5.0
+    mat.use_nodes = True
 me.materials.append(mat)
 tree = mat.node_tree
 for n in list(tree.nodes):
