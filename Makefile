@@ -14,12 +14,12 @@ BLENDER_EXT = $(firstword $(wildcard $(VENV)/lib/python3.11/site-packages/bpy/*/
 SYSTEM_PACKAGES := glslang-tools libegl1 libgl1 libgl1-mesa-dri libegl-mesa0 libopengl0 libglx0 xvfb \
 	libx11-6 libxext6 libxi6 libxxf86vm1 libxfixes3 libxrender1 libxkbcommon0 libxt6 libsm6 libice6
 
-DEMO_PRESETS = $(wordlist 1,3,$(sort $(wildcard presets/*.json)))
+DEMO_PRESETS = cells bricks hexagons
 
 .PHONY: help venv system-deps test test-fast demo bench build validate clean distclean
 
 help:
-	@echo "make demo       render a few presets into ./out (PNG)"
+	@echo "make demo       bake a few presets (mask + raw PPTBF, 512 px PNG) into ./out"
 	@echo "make test       full test suite (installs .venv and Debian packages when missing)"
 	@echo "make test-fast  tests not marked slow"
 	@echo "make bench      benchmarks"
@@ -58,12 +58,9 @@ test-fast: venv system-deps
 	$(PY) -m pytest -q -m "not slow" tests
 
 demo: venv
-	@if [ -z "$(DEMO_PRESETS)" ]; then echo "make demo: no presets/*.json" >&2; exit 1; fi
 	@mkdir -p out
-	@for f in $(DEMO_PRESETS); do \
-		name=$$(basename "$$f" .json); \
-		echo "render $$f -> out/$$name.png"; \
-		$(PY) -m addon render "$$f" --size 512 --out "out/$$name.png"; \
+	@for name in $(DEMO_PRESETS); do \
+		$(PY) -m addon bake --preset "$$name" --size 512 --outputs mask,pptbf --format png --out out --quiet; \
 	done
 
 gallery: venv

@@ -429,7 +429,7 @@ def test_cli_bake_errors(tmp_path):
     pf = tmp_path / "p.json"
     write_preset(pf, _params(), name="p")
     _one_line_error(_run("bake", "--params", pf, "--size", 16, "--outputs", "mask", "--out", tmp_path,
-                         "--backend", "osl"), "backend 'osl' is not available")
+                         "--backend", "cuda"), "unknown backend 'cuda'")
     _one_line_error(_run("bake", "--params", pf, "--size", 16, "--outputs", "mask", "--out", tmp_path,
                          "--template", "a/{output}"), "path separator")
     _one_line_error(_run("bake", "--params", pf, "--size", 16, "--outputs", "mask",

@@ -119,7 +119,7 @@ def test_bad_arguments(tmp_path):
         (["render", p, "--out", out], "--size"),
         (["render", p, "--size", 0, "--out", out], "size 0 outside [1, 8192]"),
         (["render", p, "--size", "x", "--out", out], "invalid size"),
-        (["render", p, "--size", 8, "--out", out, "--backend", "osl"], "invalid choice: 'osl'"),
+        (["render", p, "--size", 8, "--out", out, "--backend", "cuda"], "invalid choice: 'cuda'"),
         (["render", p, "--size", 8, "--out", out, "--domain", "xy"], "invalid choice"),
         (["render", p, "--size", 8, "--out", out, "--threshold-rule", "otsu"], "invalid choice"),
         (["render", p, "--size", 8, "--out", out, "--bogus"], "unrecognized arguments"),
@@ -180,11 +180,11 @@ def fake(monkeypatch):
 
 
 def test_backends_defined_in_one_place():
-    assert list(cli.BACKENDS) == ["numpy"]
+    assert list(cli.BACKENDS)[0] == "numpy"
     parser = cli.build_parser()
     render = parser._subparsers._group_actions[0].choices["render"]
     (backend,) = [a for a in render._actions if a.dest == "backend"]
-    assert tuple(backend.choices) == ("numpy",) and backend.default == "numpy"
+    assert tuple(backend.choices) == tuple(cli.BACKENDS) and backend.default == "numpy"
 
 
 def test_render_npz_with_fake_backend(fake, tmp_path, capsys):

@@ -9,9 +9,9 @@ reverse order. To add one::
     _modules = [nodes]
 """
 
-from . import node, preferences, preview
+from . import node, operators, panel, preferences, preview
 
-_modules = [preferences, preview, node]
+_modules = [preferences, preview, node, operators, panel]
 
 # Modules registered by the last register() call, in registration order.
 _registered = []
