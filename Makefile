@@ -16,7 +16,7 @@ SYSTEM_PACKAGES := glslang-tools libegl1 libgl1 libgl1-mesa-dri libegl-mesa0 lib
 
 DEMO_PRESETS = cells bricks hexagons
 
-.PHONY: help venv system-deps test test-fast demo bench build validate clean distclean
+.PHONY: help venv system-deps test test-fast demo gallery bench build validate clean distclean
 
 help:
 	@echo "make demo       bake a few presets (mask + raw PPTBF, 512 px PNG) into ./out"
