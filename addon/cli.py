@@ -59,11 +59,19 @@ def _osl_backend():
     return render
 
 
+def _glsl_backend():
+    """The GLSL port in a standalone OpenGL context (moderngl + EGL; Mesa llvmpipe here)."""
+    from .gpu_harness import render_glsl
+    render_glsl.backend_name = "glsl"
+    return render_glsl
+
+
 # The one list of render backends: name -> loader returning
 # render(params, size, domain=..., tables=...) -> {"pptbf": ..., "random": ...}.
 BACKENDS = {
     "numpy": _numpy_backend,
     "osl": _osl_backend,
+    "glsl": _glsl_backend,
 }
 
 OUTPUTS_HELP = """\
