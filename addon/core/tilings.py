@@ -169,15 +169,11 @@ def _nu(perm, sa, sb):
     return prng.next_draw(state)[1]
 
 
-def _pave(perm, D, rxy, a, b):
-    rx, ry = F32(rxy[0]), F32(rxy[1])
-    ii = np.array([-1, 0, 1] * 3, dtype=F32)
-    jj = np.repeat(np.array([-1, 0, 1], dtype=F32), 3)
-    xc = a.astype(F32)[:, None] + ii[None, :]
-    yr = b.astype(F32)[:, None] + jj[None, :]
-    # Row offset with the reference's unsigned remainder of negative rows (spec §9.2).
-    rows = yr.astype(np.int64)
-    o = (((rows % (1 << 32)) % D).astype(F32)) / F32(D)
+def _borders(perm, rx, ry, xc, yr, xr, yt):
+    """Jittered borders of pave cells (spec §4.2.1): (e_L, e_B, h_x, h_y).
+
+    xc, yr: the cell's column and row; xr, yt: the next column and row (as the seeds see them).
+    """
     half = F32(0.5)
     if rx == 0 and ry == 0:
         # REGULAR: the draws are multiplied by 0 and seeding has no side effect.
@@ -188,10 +184,23 @@ def _pave(perm, D, rxy, a, b):
         y10 = U(yr + F32(10))
         eL = (_nu(perm, U(xc + F32(5)), y10) * rx) * half
         eB = (_nu(perm, np.full_like(y10, 3), y10) * ry) * half
-        eR = (_nu(perm, U((xc + F32(1)) + F32(5)), y10) * rx) * half
-        eT = (_nu(perm, np.full_like(y10, 3), U((yr + F32(1)) + F32(10))) * ry) * half
+        eR = (_nu(perm, U(xr + F32(5)), y10) * rx) * half
+        eT = (_nu(perm, np.full_like(y10, 3), U(yt + F32(10))) * ry) * half
     hx = half * ((eR + F32(1)) - eL)
     hy = half * ((eT + F32(1)) - eB)
+    return eL, eB, hx, hy
+
+
+def _pave(perm, D, rxy, a, b):
+    rx, ry = F32(rxy[0]), F32(rxy[1])
+    ii = np.array([-1, 0, 1] * 3, dtype=F32)
+    jj = np.repeat(np.array([-1, 0, 1], dtype=F32), 3)
+    xc = a.astype(F32)[:, None] + ii[None, :]
+    yr = b.astype(F32)[:, None] + jj[None, :]
+    # Row offset with the reference's unsigned remainder of negative rows (spec §9.2).
+    rows = yr.astype(np.int64)
+    o = (((rows % (1 << 32)) % D).astype(F32)) / F32(D)
+    eL, eB, hx, hy = _borders(perm, rx, ry, xc, yr, xc + F32(1), yr + F32(1))
     cx = ((xc + o) + eL) + hx
     cy = (yr + eB) + hy
     return cx, cy, hx, hy
@@ -264,19 +273,7 @@ def _pave_periodic(perm, D, rxy, a, b, period):
     yr = Yw.astype(F32)
     # the canonical row index is >= 0 (origins >= 0): its offset is the plain remainder
     o = (np.mod(Yw, D).astype(F32)) / F32(D)
-    half = F32(0.5)
-    if rx == 0 and ry == 0:
-        zero = np.zeros_like(xc)
-        eL = eB = eR = eT = zero
-    else:
-        U = prng.to_u32_bits
-        y10 = U(yr + F32(10))
-        eL = (_nu(perm, U(xc + F32(5)), y10) * rx) * half
-        eB = (_nu(perm, np.full_like(y10, 3), y10) * ry) * half
-        eR = (_nu(perm, U(Xw1.astype(F32) + F32(5)), y10) * rx) * half
-        eT = (_nu(perm, np.full_like(y10, 3), U(Yw1.astype(F32) + F32(10))) * ry) * half
-    hx = half * ((eR + F32(1)) - eL)
-    hy = half * ((eT + F32(1)) - eB)
+    eL, eB, hx, hy = _borders(perm, rx, ry, xc, yr, Xw1.astype(F32), Yw1.astype(F32))
     cx = ((xc + o) + eL) + hx
     cy = (yr + eB) + hy
     return cx, cy, hx, hy, (Xc - Xw).astype(F32), (Yr - Yw).astype(F32)
