@@ -146,7 +146,7 @@ def _default_tables():
 
 
 def render_glsl(params: dict, size: int, domain: str = "uv", tables=None, shift=(10.0, 10.0),
-                precise: bool = False, specialize: bool = True, defines: dict | None = None) -> dict:
+                precise: bool = True, specialize: bool = True, defines: dict | None = None) -> dict:
     """Evaluate the PPTBF on a size x size grid with the GLSL library.
 
     ``params``: parameter dict (schema names, file values). ``domain``: "uv" (zoom = 400/R) or
@@ -154,10 +154,9 @@ def render_glsl(params: dict, size: int, domain: str = "uv", tables=None, shift=
     (float32 (1024,)); None = the project tables. Returns ``dict(pptbf, random)``, float32
     (size, size), ``[j, i]`` = value at (i/size, j/size).
 
-    ``precise``: keep the library's ``precise`` seed arithmetic (PPTBF_PRECISE). Off by default
-    here: Mesa llvmpipe never contracts a*b + c, and GLSL's backward propagation of ``precise``
-    from the seeds over the point arrays makes llvmpipe ~2x slower and moves it away from the
-    reference compile (see glsl/README.md). ``specialize``: compile the library for the class of
+    ``precise``: False defines PPTBF_PRECISE empty (no ``precise`` on the seed arithmetic; the
+    library's other exact parts, PPTBF_EXACT, stay). On llvmpipe both give the same image (it
+    never contracts a*b + c). ``specialize``: compile the library for the class of
     ``params`` (``glsl_params.spec_defines``: same function, less code, ~2x faster on llvmpipe;
     one program per class, cached); False: the generic build. ``defines``: extra ``#define``s.
     """

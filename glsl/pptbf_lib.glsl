@@ -11,25 +11,33 @@
  *     int   pptbf_perm(int i);    // permutation table P[i], 0 <= i < 1024 (int)
  *     float pptbf_noise(int i);   // noise table T[i],       0 <= i < 1024 (float32)
  *
- * and may define PPTBF_PRECISE (default: the GLSL keyword `precise`; define it empty where the
- * dialect has no `precise`, e.g. Blender's Metal translation). The parameters arrive as kernel
- * values in the PptbfParams struct (see pptbf_params_unpack and glsl/README.md for the packing).
+ * and may define PPTBF_PRECISE and PPTBF_EXACT (both default to the GLSL keyword `precise`;
+ * define them empty where the dialect has no `precise`, e.g. Blender's Metal translation) and the
+ * PPTBF_SPEC_* specialisation macros below. The parameters arrive as kernel values in the
+ * PptbfParams struct (pptbf_params_unpack, glsl/README.md: the 128-byte packing).
  *
  * Entry: void pptbf_eval(vec2 uv, PptbfParams P, out float value, out float random)
  *   uv: the normalised pixel coordinate (u, v) = (i/W, j/H) BEFORE the shift (§1.4).
  *
- * GLSL subset: GLSL 4.30 core features only; no recursion, no double, fixed-size arrays (the point
- * set: 36 points with cell centre and half-size), arrays only inside structs when passed to
- * functions, explicit integer/unsigned conversions.
+ * GLSL subset: GLSL 4.30 core features only (4.50 for Vulkan); no recursion, no double, no
+ * globals, fixed-size arrays (the point set: 36 points with cell centre and half-size), arrays
+ * passed to functions only inside structs, explicit integer/unsigned conversions.
  *
  * Reference-platform quirks reproduced explicitly (spec §9, §13):
  *  - float -> uint of seeds: pptbf_U (0xFFFFFFFF for a <= -1, NaN, a >= 2^32; 0 for -1 < a < 0);
- *  - int % of negative values: unsigned remainder of the bit patterns (pptbf_rem, pptbf_phi);
+ *  - int % of negative values: unsigned remainder of the bit patterns (pptbf_rem, pptbf_phi,
+ *    pptbf_rem_row);
  *  - acos: Mesa's polynomial (pptbf_acos), bitwise equal to llvmpipe's acos;
  *  - mix(p, q, w) = p + w*(q - p) (pptbf_mix);
  *  - compiler rewrites of the reference: sub-division cut fractions k = fl(0.2*0.9), omega = 0.5 - Y
- *    (0.6 - X) (§4.3) and the offset form of lambda_p (§5.4.3);
- *  - unfused a*b + c: every value that feeds a seed or a truncation is declared PPTBF_PRECISE.
+ *    (0.6 - X) (§4.3) and the offset form of lambda_p (§5.4.3), written out;
+ *  - unfused a*b + c, no value-changing algebra: the seed arguments are PPTBF_PRECISE, and the
+ *    geometry (domain transform, pavements, point set, relaxation, jitter, the cellular window's
+ *    walk, bisection, polygon, chamfer and Bezier) is PPTBF_EXACT, i.e. evaluated as written
+ *    (an optimiser that folds (p + b) - p to b, as GLSL allows without `precise`, moves cell
+ *    borders by an ulp; the reference evaluates these literally, spec §9.7). The window and
+ *    feature arithmetic is left to the compiler (ulp-level only; it is where the reference's own
+ *    compile differs from the source most, and GPUs may contract it freely).
  */
 
 #ifndef PPTBF_PRECISE
@@ -1028,7 +1036,7 @@ vec2 pptbf_bez(float t, vec2 P0, vec2 P1, vec2 P2)
  * phase each lane is in). */
 float pptbf_cellular(vec2 q, vec2 p, int s0, float rE, float rho0, PptbfPoints S, PptbfParams P)
 {
-  PPTBF_EXACT float larp = P.larp;
+  float larp = P.larp;
   PptbfCellPts G = pptbf_cellpts(S, larp);
   /* p again, as a value the compiler cannot identify with p: the reference evaluates p - z0 and
    * B_s - p literally, while an optimiser that sees p + b - p folds them to b (§9.7). */
@@ -1408,7 +1416,7 @@ void pptbf_eval(vec2 uv, PptbfParams P, out float value, out float random)
   float pifreq = PPTBF_PI * float(P.freq);
   float cphi = cos(P.phase);
   float sphi = sin(P.phase);
-  float s_nofreq = pow(0.5 + 0.5 * cos(0.0 * pifreq), texp); /* stripes when freq = 0 */
+  float s_nofreq = pow(0.5 + 0.5 * cos(pifreq), texp); /* freq = 0: pifreq = 0 = (pi 0) sqrt(.) */
   float jdiv = float(max(P.jmax / 2, 1));
 
   float vv = 0.0;
@@ -1416,6 +1424,23 @@ void pptbf_eval(vec2 uv, PptbfParams P, out float value, out float random)
   float prmax = -1.0;
   float mmax = -100.0;
   random = 0.0;
+
+  /* the cellular window of the nearest cell (§5.4), before the cell loop: same inputs, no draws,
+   * and the loop stays small */
+  float cv0 = 1.0;
+#if PPTBF_SPEC_CELLULAR
+  if (classic && P.omega != 0.0) {
+    int k0 = sig[0];
+    vec2 p0 = S.p[k0];
+    uint s0w = pptbf_window_seed(p0, phi0);
+    float rho0 = 0.5 * pptbf_next(s0w) + 0.5;
+    vec2 dq0 = q - p0;
+    float rE0 = pptbf_len(dq0);
+    if (!(rE0 < 0.0001)) {
+      cv0 = pptbf_cellular(q, p0, k0, rE0, rho0, S, P);
+    }
+  }
+#endif
 
   for (int r = 0; r < npp; r++) {
     int kk = sig[r];
@@ -1459,13 +1484,7 @@ void pptbf_eval(vec2 uv, PptbfParams P, out float value, out float random)
       /* cellular window (§5.4, §5.5); skipped for omega = 0 (0 * cv; NaN cases only) */
       float coeff1 = c1rest;
       if (r == 0 && P.omega != 0.0) {
-        float cv = 1.0;
-#if PPTBF_SPEC_CELLULAR
-        if (!(rE < 0.0001)) {
-          cv = pptbf_cellular(q, p, kk, rE, rho, S, P);
-        }
-#endif
-        coeff1 = (P.omega * (exp((cv - 1.0) * P.sigw) - esig)) / cden;
+        coeff1 = (P.omega * (exp((cv0 - 1.0) * P.sigw) - esig)) / cden;
       }
       W = coeff1 + (1.0 - P.omega) * G;
       wsum = wsum + W;
