@@ -110,3 +110,13 @@ def run_python(
 def python_subprocess():
     """The :func:`run_python` helper: ``python_subprocess(code, ...) -> CompletedProcess``."""
     return run_python
+
+
+def result_json(proc, tag="RESULT "):
+    """The JSON of the first ``RESULT `` line a subprocess printed (else fail with its output)."""
+    import json
+    for line in proc.stdout.splitlines():
+        if line.startswith(tag):
+            return json.loads(line[len(tag):])
+    raise AssertionError(f"no {tag!r} line\n--- stdout ---\n{proc.stdout[-6000:]}"
+                         f"\n--- stderr ---\n{proc.stderr[-6000:]}")

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import run_python
+from conftest import result_json as _result, run_python
 
 pytestmark = pytest.mark.blender
 
@@ -71,14 +71,6 @@ def spec(path):
 """
     return run_python(prelude + code, cwd=tmp_path, isolate_blender=tmp_path / "blender_user",
                       timeout=timeout)
-
-
-def _result(proc, tag="RESULT "):
-    for line in proc.stdout.splitlines():
-        if line.startswith(tag):
-            return json.loads(line[len(tag):])
-    raise AssertionError(f"no {tag!r} line\n--- stdout ---\n{proc.stdout[-6000:]}"
-                         f"\n--- stderr ---\n{proc.stderr[-6000:]}")
 
 
 def test_bake_outputs_formats_and_colour_space(repo_root, tmp_path):
