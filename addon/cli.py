@@ -59,10 +59,27 @@ def _osl_backend():
     return render
 
 
+def _inside_blender() -> bool:
+    return "bpy" in sys.modules
+
+
 def _glsl_backend():
-    """The GLSL port in a standalone OpenGL context (moderngl + EGL; Mesa llvmpipe here)."""
+    """The GLSL port: inside Blender (``blender -b``, a bpy-module script) in Blender's ``gpu``
+    module (addon/blender/gpu_glsl.py; background mode gets its GPU context from a 4x4
+    Workbench render); elsewhere in a standalone OpenGL context (moderngl + EGL; Mesa
+    llvmpipe here). ``PPTBF_GLSL=harness`` forces the standalone context."""
+    if _inside_blender() and os.environ.get("PPTBF_GLSL", "").lower() != "harness":
+        from .blender import gpu_glsl
+        gpu_glsl.ensure_context()
+
+        def render(params, size, domain="uv", tables=None):
+            return gpu_glsl.render(params, size, domain, tables)
+        render.backend_name = "glsl"
+        render.glsl_entry = "blender-gpu"
+        return render
     from .gpu_harness import render_glsl
     render_glsl.backend_name = "glsl"
+    render_glsl.glsl_entry = "moderngl"
     return render_glsl
 
 
@@ -275,7 +292,7 @@ def cmd_render(args) -> int:
     tables = load_tables(args.tables) if args.tables else project_tables()
     try:
         render = BACKENDS[args.backend]()
-    except ImportError as ex:
+    except (ImportError, RuntimeError) as ex:   # not installed; no GPU context
         raise ParamError(f"backend '{args.backend}' is not available ({ex})",
                          file="--backend") from None
     result = render(params, args.size, domain=args.domain, tables=tables)
@@ -340,7 +357,7 @@ def _bake_backend(name):
         raise _JobError(f"unknown backend '{name}' (choose from {', '.join(known)})")
     try:
         fn = BACKENDS[n]()
-    except ImportError as ex:
+    except (ImportError, RuntimeError) as ex:   # not installed; no GPU context
         raise _JobError(f"backend '{n}' is not available ({ex})") from None
     return fn, n
 

@@ -49,13 +49,14 @@ def _read(name: str) -> str:
 def assemble(entry: str, defines: dict | None = None, version: str = GLSL_VERSION,
              lib: str | None = None) -> str:
     """``#version`` + ``#define``s + ``entry`` with the line ``#pragma pptbf_lib`` replaced by the
-    library. ``entry`` is GLSL source text (not a path)."""
+    library. ``entry`` is GLSL source text (not a path); ``version`` None: no ``#version`` line
+    (Blender's ``GPUShaderCreateInfo`` writes its own)."""
     lines = entry.split("\n")
     at = [n for n, ln in enumerate(lines) if ln.strip() == LIB_MARKER]
     if len(at) != 1:
         raise ValueError(f"entry point must have exactly one line {LIB_MARKER!r}")
     lib = _read(LIB_FILE) if lib is None else lib
-    head = [version]
+    head = [] if version is None else [version]
     for k, v in (defines or {}).items():
         head.append(f"#define {k} {v}".rstrip())
     lines[at[0]] = lib

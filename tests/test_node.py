@@ -365,7 +365,7 @@ for i in range(3):
     mat.node_tree.nodes.remove(node)
     bpy.data.materials.remove(mat)
     H.disable()
-    timers.append(bpy.app.timers.is_registered(pv._tick))
+    timers.append(bpy.app.timers.is_registered(pv.tick))
     off = state()
     off["registered"] = [c.is_registered for c in classes]
     states.append(dict(on=on, off=off))

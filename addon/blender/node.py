@@ -27,7 +27,7 @@ def _on_enum(self, context):
         params = preview.node_params(self)
         nt.set_enum_inputs(self.node_tree, {p.name: params[p.name] for p in nt.ENUM_PARAMS})
         preview.mark_dirty()
-        if bpy.app.background:
+        if not preview.ui_mode():
             preview.request(self, sync=True, full=False)
     except Exception:
         traceback.print_exc()

@@ -49,7 +49,7 @@ def apply_params(node, params, source: str = "<params>") -> dict:
         if getattr(node, p.name) != ident:
             setattr(node, p.name, ident)
     preview.mark_dirty()
-    if bpy.app.background:
+    if not preview.ui_mode():
         preview.request(node, sync=True, full=False)
     return values
 

@@ -1,11 +1,12 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Add-on preferences: the resolution of the PPTBF Texture node's preview image."""
+"""Add-on preferences: resolution and renderer of the PPTBF Texture node's preview image."""
 
 from __future__ import annotations
 
 import bpy
 
-__all__ = ["PPTBFPreferences", "ADDON_ID", "preview_resolution", "get", "register", "unregister"]
+__all__ = ["PPTBFPreferences", "ADDON_ID", "preview_resolution", "preview_backend", "get",
+           "register", "unregister"]
 
 # The extension's package (``bl_ext.<repository>.pptbf``, or ``pptbf`` when imported directly).
 ADDON_ID = __package__.rsplit(".addon.blender", 1)[0] if __package__ else "pptbf"
@@ -32,10 +33,25 @@ class PPTBFPreferences(bpy.types.AddonPreferences):
         update=_on_resolution,
     )
 
+    preview_backend: bpy.props.EnumProperty(
+        name="Preview Renderer",
+        description="What renders the preview image",
+        items=[
+            ('AUTO', "GPU (GLSL)", "The GLSL version of the PPTBF in Blender's GPU module, "
+             "refreshed band by band in the main thread; the numpy reference where no GPU "
+             "context exists (background mode before the GPU is initialised)"),
+            ('NUMPY', "CPU (numpy)", "The numpy reference in a background thread (slower; for "
+             "GPU drivers that fail to compile the shader)"),
+        ],
+        default='AUTO',
+        update=_on_resolution,
+    )
+
     def draw(self, context):
         layout = self.layout
         layout.use_property_split = True
         layout.prop(self, "preview_resolution")
+        layout.prop(self, "preview_backend")
 
 
 def get():
@@ -52,6 +68,11 @@ def preview_resolution() -> int:
         return int(prefs.preview_resolution)
     except (TypeError, ValueError):
         return DEFAULT_RESOLUTION
+
+
+def preview_backend() -> str:
+    prefs = get()
+    return getattr(prefs, "preview_backend", "AUTO") if prefs is not None else "AUTO"
 
 
 def register():

@@ -3,8 +3,14 @@
 
 Every node owns a float image (R = raw PPTBF, G = Random, packed into the .blend) that
 EEVEE, the viewport and Cycles without OSL show, and an equalisation curve built from the
-structure's value distribution. Both are computed from the node's parameters by a
-pluggable renderer (:func:`set_renderer`; default: the numpy reference evaluator):
+structure's value distribution. Both are computed from the node's parameters by
+
+* the GLSL PPTBF in Blender's ``gpu`` module (:mod:`.gpu_glsl`) wherever a GPU context exists
+  (the UI; background mode once the GPU is initialised), in the main thread: the 128² sample
+  at once, the full image band by band from the timer, so the UI keeps running;
+* otherwise (or with the preference "CPU (numpy)") the numpy reference evaluator in a worker
+  thread;
+* or a renderer set by :func:`set_renderer` (tests, scripts), in the worker thread:
 
     renderer(params, size) -> (pptbf, random)
 
@@ -15,12 +21,15 @@ two float32 (size, size) arrays indexed [j, i] holding the values at the *pixel 
 :class:`Cancelled`.
 
 Refresh. A ``depsgraph_update_post`` handler notices parameter changes (signatures of
-the parameters are kept on the node); after a short debounce (``bpy.app.timers``) a
-worker thread renders the 128² distribution sample (also shown as a quick preview) and
-then the full-resolution preview (add-on preferences), and the timer applies the results
-in the main thread. Without a UI (``bpy.app.background``) the sample and curve are
-updated synchronously at every change, and the full previews before a render that shows
-them (``render_pre``: any engine but Cycles with OSL). :func:`flush` does everything now.
+the parameters are kept on the node); after a short debounce (``bpy.app.timers``) the
+128² distribution sample (also shown as a quick preview) and then the full-resolution
+preview (add-on preferences) are rendered -- by GPU bands in timer ticks of about
+:data:`TICK_BUDGET_S`, or by the worker thread whose results the timer applies in the main
+thread. Without a UI (``bpy.app.background``) the sample and curve are updated
+synchronously at every change, and the full previews before a render that shows them
+(``render_pre``: any engine but Cycles with OSL). :func:`flush` does everything now.
+:func:`simulate_ui` runs the UI path without a UI (tests and the latency benchmark drive
+:func:`tick` themselves).
 """
 
 from __future__ import annotations
@@ -37,18 +46,21 @@ import bpy
 from bpy.app.handlers import persistent
 
 from ..core import equalize, evaluator, schema
+from . import gpu_glsl
 from . import node_tree as nt
 from . import preferences
 
 __all__ = [
     "NODE_IDNAME", "Cancelled", "numpy_preview", "set_renderer", "render_preview",
     "node_params", "params_signature", "iter_nodes", "request", "request_all", "flush",
-    "sync_all", "new_image", "SAMPLE_SIZE",
+    "sync_all", "new_image", "SAMPLE_SIZE", "uses_gpu", "simulate_ui", "ui_mode", "tick",
+    "pending", "render_counts",
 ]
 
 NODE_IDNAME = "ShaderNodePPTBFTexture"
 SAMPLE_SIZE = equalize.SAMPLE_SIZE
 DEBOUNCE_S = 0.15
+TICK_BUDGET_S = 0.05    # GPU work per timer tick in the UI (then the event loop runs again)
 _F = np.float32
 
 
@@ -77,6 +89,7 @@ def numpy_preview(params, size, cancelled=None):
 
 
 _renderer = None
+render_counts = collections.Counter()   # renders per backend ("glsl", "numpy", "custom")
 
 
 def set_renderer(fn=None):
@@ -94,9 +107,26 @@ def _accepts_cancel(fn) -> bool:
         return False
 
 
-def render_preview(params, size, cancelled=None):
-    """(pptbf, random) of ``params`` at ``size``² pixel centres with the current renderer."""
+def uses_gpu() -> bool:
+    """Whether previews are rendered by GLSL in Blender's GPU module now (main thread only)."""
+    return (_renderer is None and preferences.preview_backend() != 'NUMPY'
+            and gpu_glsl.available())
+
+
+def glsl_job(params, size):
+    """A banded GPU render of the preview at ``size``² pixel centres (uv domain)."""
+    return gpu_glsl.Job(params, size, "uv", offset=0.5,
+                        band_pixels=gpu_glsl.band_pixels_for(TICK_BUDGET_S))
+
+
+def render_preview(params, size, cancelled=None, gpu=False):
+    """(pptbf, random) of ``params`` at ``size``² pixel centres: GLSL in the GPU module when
+    ``gpu`` (main thread), else the current CPU renderer."""
+    if gpu:
+        render_counts["glsl"] += 1
+        return glsl_job(params, size).run()
     fn = _renderer or numpy_preview
+    render_counts["numpy" if fn is numpy_preview else "custom"] += 1
     if cancelled is not None and _accepts_cancel(fn):
         res = fn(params, size, cancelled=cancelled)
     else:
@@ -301,8 +331,58 @@ _worker = _Worker()
 _samples = collections.OrderedDict()   # params signature -> (pptbf, random) SAMPLE_SIZE²
 _SAMPLES_MAX = 32
 _submitted = {}                        # inner group name -> params signature in flight
+_gpu_jobs = collections.OrderedDict()  # inner group name -> ((sig, size), gpu_glsl.Job)
 _dirty = False
 _dirty_time = 0.0
+_simulated_ui = False
+
+
+def ui_mode() -> bool:
+    """The UI refresh path (debounced, asynchronous) rather than background's synchronous one."""
+    return _simulated_ui or not bpy.app.background
+
+
+def simulate_ui(on=True):
+    """Run the UI refresh path in background mode (no timers: the caller calls :func:`tick`)."""
+    global _simulated_ui
+    _simulated_ui = bool(on)
+
+
+def pending() -> bool:
+    """Whether any refresh is waiting or running."""
+    return _dirty or bool(_gpu_jobs) or not _worker.idle() or _worker.has_results()
+
+
+def _finish_gpu_job(key, sig_size, job):
+    sig, size = sig_size
+    for node in _owners().get(key, ()):
+        if not _editable(node) or params_signature(node_params(node)) != sig:
+            continue
+        try:
+            write_image(node, job.pptbf, job.random)
+            node.preview_signature = f"{sig}|{size}"
+        except Exception:
+            traceback.print_exc()
+
+
+def pump_gpu(budget_s=TICK_BUDGET_S):
+    """Advance the GPU preview jobs by bands for about ``budget_s`` seconds (None: finish
+    them); apply the finished ones. Returns whether jobs remain."""
+    end = None if budget_s is None else time.monotonic() + budget_s
+    while _gpu_jobs:
+        key, (sig_size, job) = next(iter(_gpu_jobs.items()))
+        try:
+            done = job.step()
+        except Exception:
+            traceback.print_exc()
+            _gpu_jobs.pop(key, None)
+            continue
+        if done:
+            _gpu_jobs.pop(key, None)
+            _finish_gpu_job(key, sig_size, job)
+        if end is not None and time.monotonic() >= end:
+            break
+    return bool(_gpu_jobs)
 
 
 def _cache_sample(sig, sample):
@@ -338,15 +418,17 @@ def request(node, *, sync=False, full=None):
     if not _editable(node):
         return
     if full is None:
-        full = not bpy.app.background
+        full = ui_mode()
     tree = node.node_tree
     params = node_params(node)
     sig = params_signature(params)
     csig = curve_signature(sig, params["threshold"])
     size = preferences.preview_resolution()
     sample = _samples.get(sig)
-    if sample is None and sync:
-        sample = render_preview(params, SAMPLE_SIZE)
+    gpu = uses_gpu()
+    if sample is None and (sync or gpu):
+        # on the GPU the 128² sample takes milliseconds (once the shader is compiled)
+        sample = render_preview(params, SAMPLE_SIZE, gpu=gpu)
         _cache_sample(sig, sample)
     if sample is not None:
         if node.curve_signature != csig:
@@ -355,13 +437,24 @@ def request(node, *, sync=False, full=None):
             write_image(node, *sample)
             node.preview_signature = f"{sig}|{SAMPLE_SIZE}"
     need_full = full and size != SAMPLE_SIZE and node.preview_signature != f"{sig}|{size}"
+    key = tree.name
     if sync and need_full:
-        image = render_preview(params, size)
+        _gpu_jobs.pop(key, None)
+        image = render_preview(params, size, gpu=gpu)
         write_image(node, *image)
         node.preview_signature = f"{sig}|{size}"
         need_full = False
+    if gpu and need_full:
+        job = _gpu_jobs.get(key)
+        if job is None or job[0] != (sig, size):
+            render_counts["glsl"] += 1
+            _gpu_jobs[key] = ((sig, size), glsl_job(params, size))
+            _gpu_jobs.move_to_end(key)
+        _ensure_timer(0.0)
+        need_full = False
+    elif key in _gpu_jobs and _gpu_jobs[key][0] != (sig, size):
+        del _gpu_jobs[key]      # stale: the parameters moved on
     if sample is None or need_full:
-        key = tree.name
         if _submitted.get(key) != sig:
             _submitted[key] = sig
             _worker.submit(key, sig, params, sample is None, size if need_full else 0)
@@ -397,7 +490,7 @@ def make_single_user(node):
 def scan(sync=None, full=None):
     """Check every node; request what is stale."""
     if sync is None:
-        sync = bpy.app.background
+        sync = not ui_mode()
     owners = _owners()
     if not owners:
         nt.collect_garbage()
@@ -450,6 +543,10 @@ def flush(timeout=None, full=True):
     """Compute and apply everything pending now (scripts, background renders, tests)."""
     _worker.wait_idle(timeout)
     apply_results()
+    if gpu_glsl.available():
+        pump_gpu(None)
+    else:
+        _gpu_jobs.clear()
     scan(sync=True, full=full)
     global _dirty
     _dirty = False
@@ -469,19 +566,19 @@ def mark_dirty():
     global _dirty, _dirty_time
     _dirty = True
     _dirty_time = time.monotonic()
-    if bpy.app.background:
-        return
     _ensure_timer(DEBOUNCE_S)
 
 
 def _ensure_timer(delay):
     if bpy.app.background:
-        return
-    if not bpy.app.timers.is_registered(_tick):
-        bpy.app.timers.register(_tick, first_interval=delay)
+        return      # no event loop (simulate_ui: the caller ticks)
+    if not bpy.app.timers.is_registered(tick):
+        bpy.app.timers.register(tick, first_interval=delay)
 
 
-def _tick():
+def tick():
+    """The refresh timer: apply worker results, start a debounced scan, advance GPU bands.
+    Returns the delay until the next call (None: nothing left to do)."""
     global _dirty
     try:
         apply_results()
@@ -491,8 +588,15 @@ def _tick():
                 return wait
             _dirty = False
             scan(sync=False)
+        if _gpu_jobs:
+            if gpu_glsl.available():
+                pump_gpu(TICK_BUDGET_S)
+            else:
+                _gpu_jobs.clear()
     except Exception:
         traceback.print_exc()
+    if _gpu_jobs:
+        return 0.001        # let the event loop run, then the next bands
     if _dirty or not _worker.idle() or _worker.has_results():
         return 0.1
     return None
@@ -508,7 +612,7 @@ def _on_depsgraph(scene, depsgraph=None):
             return
     except ReferenceError:
         return
-    if bpy.app.background:
+    if not ui_mode():
         try:
             scan(sync=True, full=False)
         except Exception:
@@ -520,18 +624,20 @@ def _on_depsgraph(scene, depsgraph=None):
 @persistent
 def _on_load(*_args):
     _submitted.clear()
+    _gpu_jobs.clear()
     try:
         nt.upgrade_osl_groups()
     except Exception:
         traceback.print_exc()
     mark_dirty()
-    if bpy.app.background:
+    if not ui_mode():
         scan(sync=True, full=False)
 
 
 @persistent
 def _on_undo(*_args):
     _submitted.clear()
+    _gpu_jobs.clear()
     mark_dirty()
 
 
@@ -585,9 +691,11 @@ def unregister():
         lst = getattr(bpy.app.handlers, name)
         while fn in lst:
             lst.remove(fn)
-    if bpy.app.timers.is_registered(_tick):
-        bpy.app.timers.unregister(_tick)
+    if bpy.app.timers.is_registered(tick):
+        bpy.app.timers.unregister(tick)
     _worker.stop()
     _samples.clear()
     _submitted.clear()
+    _gpu_jobs.clear()
+    gpu_glsl.release()
     _dirty = False

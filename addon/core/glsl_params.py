@@ -36,7 +36,7 @@ import numpy as np
 from .kernel_params import tiling_info, to_kernel
 
 __all__ = ["SLOTS", "NBYTES", "zoom_for", "kernel_values", "pack", "pack_bytes", "uniform_vec4s",
-           "spec_defines", "GENERIC_SPEC"]
+           "spec_defines", "GENERIC_SPEC", "BLENDER_BLOCK_TYPEDEF", "BLENDER_RESOURCES"]
 
 SLOTS = 8
 NBYTES = SLOTS * 16
@@ -121,3 +121,21 @@ def spec_defines(params: dict) -> dict:
         "PPTBF_SPEC_CELLULAR": "1" if (classic and float(k.blend) != 0.0) else "0",
         "PPTBF_SPEC_BOMB": str(int(fam)),
     }
+
+
+# The resources of the Blender entry point glsl/pptbf_blender.comp, in the terms of
+# gpu.types.GPUShaderCreateInfo (addon/blender/gpu_glsl.py declares them from this table; the
+# glslang tests write the equivalent GLSL declarations for OpenGL and Vulkan). The parameter
+# block is a uniform buffer because it fills the 128-byte push-constant limit by itself.
+BLENDER_BLOCK_TYPEDEF = "struct PptbfBlock {\n" + "".join(
+    f"  vec4 p{i};\n" for i in range(SLOTS)) + "};\n"
+BLENDER_RESOURCES = (
+    ("uniform_buf", 0, "PptbfBlock", "pptbf_block"),
+    ("sampler", 0, "FLOAT_2D", "pptbf_perm_tex"),     # R32F 1024 x 1 (exact integers)
+    ("sampler", 1, "FLOAT_2D", "pptbf_noise_tex"),    # R32F 1024 x 1
+    ("image", 2, "RG32F", "FLOAT_2D", "pptbf_out"),   # write-only: (value, random) of a band
+    ("push_constant", "IVEC2", "pptbf_origin"),       # first pixel of the band
+    ("push_constant", "IVEC2", "pptbf_size"),         # W x H of the whole image
+    ("push_constant", "VEC2", "pptbf_offset"),        # pixel offset: 0 (i/W) or 0.5 (centres)
+)
+BLENDER_LOCAL_SIZE = (8, 8, 1)

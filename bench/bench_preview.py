@@ -1,0 +1,131 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Refresh latency of the PPTBF Texture node's preview image in the UI path.
+
+The add-on's refresh runs as in the UI (``preview.simulate_ui``: debounced timer, GPU bands
+in timer ticks; this script plays Blender's event loop: call the timer, sleep what it asks).
+For each file of shared/reference/bench.json: the node takes the file's parameters once
+(warm-up: compiles the shader's specialisation), then a slightly different rotation; that
+second change is timed, from the parameter change to
+
+* ``quick``: the 128² quick preview applied (includes the 0.15 s debounce),
+* ``full``:  the full-resolution preview applied (default 1024²),
+
+and the longest timer tick (how long the UI is held at once). Baseline in the same process:
+the same with the preference "CPU (numpy)" (numpy in a worker thread). Background mode gets
+its GPU context from one Workbench render first.
+
+Usage: python bench/bench_preview.py [SIZE] [--files a,b,...]
+Record the figures in docs/benchmarks.md ("Preview refresh").
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+_USER = tempfile.mkdtemp(prefix="pptbf_bench_user_")
+for _var, _sub in (("BLENDER_USER_RESOURCES", "resources"), ("BLENDER_USER_CONFIG", "config"),
+                   ("BLENDER_USER_SCRIPTS", "scripts"), ("BLENDER_USER_EXTENSIONS", "extensions"),
+                   ("BLENDER_USER_DATAFILES", "datafiles")):
+    os.makedirs(os.path.join(_USER, _sub), exist_ok=True)
+    os.environ[_var] = os.path.join(_USER, _sub)   # before bpy is imported: never the user's own
+MODULE = "bl_ext.user_default.pptbf"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("size", nargs="?", type=int, default=1024)
+    ap.add_argument("--files", default=None)
+    args = ap.parse_args(argv)
+    try:
+        import bpy
+    except ImportError:
+        print("bench_preview: bpy not available, skipped")
+        return 0
+    import addon_utils
+    import importlib
+
+    ext = os.path.join(os.environ["BLENDER_USER_EXTENSIONS"], "user_default")
+    os.makedirs(ext, exist_ok=True)
+    os.symlink(str(ROOT), os.path.join(ext, "pptbf"), target_is_directory=True)
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    addon_utils.enable(MODULE, default_set=True)
+    prefs = bpy.context.preferences.addons[MODULE].preferences
+    prefs.preview_resolution = str(args.size)
+    pv = importlib.import_module(MODULE + ".addon.blender.preview")
+    gg = importlib.import_module(MODULE + ".addon.blender.gpu_glsl")
+    pio = importlib.import_module(MODULE + ".addon.core.params_io")
+    schema = importlib.import_module(MODULE + ".addon.core.schema")
+
+    shared = Path(os.environ.get("PPTBF_SHARED", ROOT.parent / "shared")) / "reference"
+    keys = (args.files.split(",") if args.files
+            else json.loads((shared / "bench.json").read_text())["files"])
+
+    mat = bpy.data.materials.new("bench")
+    if mat.node_tree is None:
+        mat.use_nodes = True
+    node = mat.node_tree.nodes.new(pv.NODE_IDNAME)
+    gg.ensure_context()
+    pv.flush(full=False)
+    pv.simulate_ui(True)
+
+    def set_params(params):
+        for p in schema.ALL_PARAMS:
+            if p.kind == "enum":
+                setattr(node, p.name, p.choice(int(params[p.name]))[1])
+            else:
+                node.inputs[p.label].default_value = params[p.name]
+        bpy.context.view_layer.update()     # depsgraph_update_post: the add-on's handler
+
+    def refresh(params):
+        t0 = time.perf_counter()
+        set_params(params)
+        quick = full = None
+        worst = 0.0
+        while pv.pending():
+            a = time.perf_counter()
+            delay = pv.tick()
+            worst = max(worst, time.perf_counter() - a)
+            now = time.perf_counter() - t0
+            sig = node.preview_signature
+            if quick is None and sig.endswith("|128"):
+                quick = now
+            if sig.endswith(f"|{args.size}"):
+                full = now
+            if delay is None:
+                break
+            time.sleep(min(delay, 0.05))
+        return quick, full, worst
+
+    print(f"preview refresh {args.size}x{args.size} (UI path, simulated event loop); "
+          f"GPU: {gg.backend_info()['renderer']}; {os.cpu_count()} cores")
+    print(f"{'file':56s} {'gpu quick':>9s} {'gpu full':>8s} {'tick':>5s} "
+          f"{'cpu quick':>9s} {'cpu full':>8s} {'tick':>5s} {'x':>5s}")
+    ratios, fulls = [], []
+    for key in keys:
+        params = pio.read_paper(str(shared / "params" / f"{key}.txt"))
+        other = dict(params, rotation=params["rotation"] + 0.01)
+        row = []
+        for backend in ("AUTO", "NUMPY"):
+            prefs.preview_backend = backend
+            refresh(params)                   # warm-up (shader compile, caches)
+            row.append(refresh(other))
+        (gq, gf, gt), (cq, cf, ct) = row
+        ratios.append(cf / gf)
+        fulls.append(gf)
+        print(f"{key[:56]:56s} {gq:9.2f} {gf:8.2f} {gt:5.2f} {cq:9.2f} {cf:8.2f} {ct:5.2f} "
+              f"{cf / gf:5.1f}", flush=True)
+    print(f"median: GPU full preview {statistics.median(fulls):.2f} s after the change, "
+          f"{statistics.median(ratios):.1f}x faster than the numpy worker")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,48 @@
+/* SPDX-License-Identifier: GPL-3.0-or-later
+ *
+ * pptbf_blender.comp -- compute entry point of the PPTBF GLSL library for Blender's `gpu` module
+ * (addon/blender/gpu_glsl.py). No #version and no resource declarations here: the module declares
+ * them through gpu.types.GPUShaderCreateInfo, so that Blender emits them for its backend (OpenGL,
+ * Vulkan, Metal). The assembler replaces the marker line (pragma pptbf_lib) by glsl/pptbf_lib.glsl.
+ *
+ * Resources (gpu_glsl.py):
+ *   uniform buffer  pptbf_block      PptbfBlock {vec4 p0..p7}: the 128-byte packed parameters
+ *   sampler         pptbf_perm_tex   FLOAT_2D 1024x1 R32F: permutation table (exact integers)
+ *   sampler         pptbf_noise_tex  FLOAT_2D 1024x1 R32F: noise table
+ *   image           pptbf_out        RG32F, write-only: (value, random) of one band of rows
+ *   push constants  pptbf_origin (ivec2, first pixel of the band), pptbf_size (ivec2, W x H),
+ *                   pptbf_offset (vec2, pixel offset: 0 = the kernel's i/W, 0.5 = pixel centres)
+ * The block does not go in push constants: it fills Blender's 128-byte limit by itself.
+ * Blender's Python API uploads float textures only, hence R32F for the permutation.
+ */
+
+int pptbf_perm(int i)
+{
+  return int(texelFetch(pptbf_perm_tex, ivec2(i, 0), 0).r);
+}
+
+float pptbf_noise(int i)
+{
+  return texelFetch(pptbf_noise_tex, ivec2(i, 0), 0).r;
+}
+
+#pragma pptbf_lib
+
+void main()
+{
+  ivec2 local = ivec2(gl_GlobalInvocationID.xy);
+  ivec2 g = pptbf_origin + local;
+  if (g.x >= pptbf_size.x || g.y >= pptbf_size.y) {
+    return;
+  }
+  /* (i + 0) / W is bitwise the kernel's i / W; (i + 0.5) / W the numpy preview's centres. */
+  vec2 uv = vec2((float(g.x) + pptbf_offset.x) / float(pptbf_size.x),
+                 (float(g.y) + pptbf_offset.y) / float(pptbf_size.y));
+  PptbfParams P = pptbf_params_unpack(pptbf_block.p0, pptbf_block.p1, pptbf_block.p2,
+                                      pptbf_block.p3, pptbf_block.p4, pptbf_block.p5,
+                                      pptbf_block.p6, pptbf_block.p7);
+  float value;
+  float random;
+  pptbf_eval(uv, P, value, random);
+  imageStore(pptbf_out, local, vec4(value, random, 0.0, 0.0));
+}
