@@ -206,7 +206,9 @@ def build_parser() -> argparse.ArgumentParser:
                                    "in bounded memory (up to 16384x16384).",
                        epilog=BAKE_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     src = b.add_mutually_exclusive_group(required=True)
-    src.add_argument("--preset", metavar="NAME", help="a preset of the project (presets/NAME.json)")
+    src.add_argument("--preset", metavar="NAME",
+                     help="a built-in preset (presets/NAME.json) or one saved from Blender's "
+                          "PPTBF panel (see 'presets')")
     src.add_argument("--params", metavar="FILE", help="parameter file (.json preset or the "
                                                       "paper's two-line .txt)")
     src.add_argument("--jobs", metavar="FILE", help="JSON file with a list of bake jobs")
@@ -234,6 +236,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="mask_aa supersamples per axis (default 2)")
     b.add_argument("--quiet", action="store_true", help="no progress on stderr")
     b.set_defaults(func=cmd_bake)
+
+    ls = sub.add_parser("presets", help="list the presets --preset finds (built-in and user)",
+                        description="List the built-in presets and those saved from Blender's "
+                                    "PPTBF panel (the extension's user folder of every Blender "
+                                    "version, newest first; $PPTBF_PRESETS folders first).")
+    ls.set_defaults(func=cmd_presets)
     return parser
 
 
@@ -315,29 +323,38 @@ def cmd_render(args) -> int:
 # ----------------------------------------------------------------------------------- bake
 
 def preset_dirs() -> list:
-    """Folders searched by ``--preset NAME``, in order (the project's presets/ for now)."""
-    here = os.path.dirname(os.path.abspath(__file__))
-    return [os.path.join(os.path.dirname(here), "presets")]
+    """Folders searched by ``--preset NAME``, in order: the project's presets/, then the
+    folders of the presets saved from Blender's PPTBF panel (``core.preset_paths``)."""
+    from .core import preset_paths
+    return preset_paths.preset_dirs()
 
 
 def find_preset(name: str) -> str:
-    """Path of preset NAME (``presets/NAME.json``); ParamError listing the known ones."""
+    """Path of preset NAME (built-in ``presets/NAME.json``, else a user preset of that file
+    stem or display name); ParamError listing the known ones."""
+    from .core import preset_paths
     n = str(name).strip()
     if n.lower().endswith(".json"):
         n = n[:-5]
     if not n or any(sep in n for sep in ("/", "\\", os.sep)) or n in (".", ".."):
         raise ParamError(f"invalid preset name {name!r} (a name like 'bricks'; use --params "
                          f"for a file)", file="--preset")
-    known = []
-    for d in preset_dirs():
-        path = os.path.join(d, n + ".json")
-        if os.path.isfile(path):
-            return path
-        if os.path.isdir(d):
-            known += [f[:-5] for f in os.listdir(d) if f.endswith(".json")]
-    listing = ", ".join(sorted(set(known))) or "none"
+    path = preset_paths.find(n)
+    if path is not None:
+        return path
+    listing = ", ".join(sorted({stem for stem, _src, _p in preset_paths.list_presets()})) or "none"
     raise ParamError(f"preset '{n}' not found in {', '.join(preset_dirs())} (available: {listing})",
                      file="--preset")
+
+
+def cmd_presets(args) -> int:
+    """``presets``: every preset the CLI can bake, with where it comes from."""
+    from .core import preset_paths
+    rows = preset_paths.list_presets()
+    width = max([len(stem) for stem, _s, _p in rows] + [4])
+    for stem, source, path in rows:
+        print(f"{stem:{width}s}  {source:7s}  {path}")
+    return 0
 
 
 class _JobError(Exception):

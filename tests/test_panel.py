@@ -44,6 +44,8 @@ lib = H.sub("addon.blender.preset_library")
 
 def material_with_node(name="Mat"):
     mat = bpy.data.materials.new(name)
+    if mat.node_tree is None:   # Blender < 5.0
+        mat.use_nodes = True
     tree = mat.node_tree
     node = tree.nodes.new(H.NODE)
     tree.nodes.active = node
@@ -285,6 +287,37 @@ print("RESULT " + json.dumps(r))
     assert "no user preset 'my_hexagons_2'" in r["remove_again"]
     assert r["builtin_intact"]
     assert all(not p.name.startswith(("my_", "broken")) for p in (repo_root / "presets").iterdir())
+
+
+def test_cli_bakes_a_preset_saved_in_blender(repo_root, tmp_path):
+    """A preset saved from the panel (the extension's user folder) is baked by the command
+    line without Blender: `bake --preset "Name"` with Blender's user folders (here the
+    isolated ones, through Blender's own $BLENDER_USER_EXTENSIONS)."""
+    import os
+    import subprocess
+    import sys
+    code = """
+mat, node = material_with_node()
+bpy.ops.pptbf.preset_apply(material="Mat", preset="hexagons")
+node.inputs["Jitter"].default_value = 0.3125
+bpy.ops.pptbf.preset_add(material="Mat", name="Studio Hexagons")
+print("RESULT " + json.dumps(dict(params=P.node_params(node), dir=lib.user_dir())))
+"""
+    r = _result(_run(code, tmp_path, repo_root))
+    env = dict(os.environ)
+    env.pop("PYTHONPATH", None)
+    env["BLENDER_USER_EXTENSIONS"] = str(tmp_path / "blender_user" / "extensions")
+    out = tmp_path / "out"
+    out.mkdir()
+    proc = subprocess.run([sys.executable, "-m", "addon", "bake", "--preset", "Studio Hexagons",
+                           "--size", "32", "--outputs", "pptbf", "--out", str(out), "--quiet"],
+                          cwd=str(repo_root), env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert [f.name for f in out.iterdir()] == ["Studio Hexagons_pptbf.exr"]
+    assert Path(r["dir"], "studio_hexagons.json").is_file()
+    from addon.core import params_io
+    assert params_io.read_preset(str(Path(r["dir"], "studio_hexagons.json"))) == \
+        pytest.approx(r["params"])
 
 
 def test_import_export_round_trip_and_errors(repo_root, shared_dir, tmp_path):

@@ -99,3 +99,86 @@ def test_gallery_images_and_docs_are_in_sync():
         assert thumb.stat().st_size < 100_000
         assert f"images/presets/{p.stem}.png" in doc, f"{p.stem} missing from docs/presets.md"
         assert load_preset(p)["name"] in doc
+
+
+# ------------------------------------------------------------- user presets for the command line
+
+def _cli(*args, env=None, cwd=REPO):
+    import os
+    full = dict(os.environ)
+    for k in ("PYTHONPATH", "PPTBF_PRESETS", "BLENDER_USER_EXTENSIONS", "BLENDER_USER_SCRIPTS"):
+        full.pop(k, None)
+    full.update(env or {})
+    return subprocess.run([sys.executable, "-m", "addon", *map(str, args)], cwd=str(cwd),
+                          env=full, capture_output=True, text=True, timeout=300,
+                          stdin=subprocess.DEVNULL)
+
+
+def _user_preset(folder: Path, name: str, **changes):
+    from addon.core.params_io import write_preset
+    from addon.core.preset_paths import slug
+    folder.mkdir(parents=True, exist_ok=True)
+    p = dict(read_preset(str(REPO / "presets" / "cells.json")), **changes)
+    write_preset(folder / f"{slug(name)}.json", p, name=name)
+    return p
+
+
+def test_preset_paths_search_order(tmp_path):
+    """Built-in first, then $PPTBF_PRESETS, Blender's overrides, then every Blender version's
+    extension folder newest first; display names find their slugged files."""
+    from addon.core import preset_paths as pp
+    cfg = tmp_path / "config"
+    ext = lambda v: cfg / "blender" / v / "extensions" / ".user" / "user_default" / "pptbf" / "presets"  # noqa: E731
+    _user_preset(ext("4.2"), "Old Cells", jittering=0.1)
+    _user_preset(ext("4.2"), "Shared", jittering=0.2)
+    _user_preset(ext("5.0"), "Shared", jittering=0.3)
+    _user_preset(cfg / "blender" / "4.5" / "scripts" / "presets" / "pptbf", "Legacy", jittering=0.4)
+    first = tmp_path / "first"
+    _user_preset(first, "Shared", jittering=0.5)
+    _user_preset(first, "bricks", jittering=0.6)     # a built-in's name: the built-in wins
+    env = {"XDG_CONFIG_HOME": str(cfg), "HOME": str(tmp_path)}
+    dirs = pp.user_preset_dirs(env, "linux")
+    assert dirs == [str(ext("5.0")), str(cfg / "blender" / "4.5" / "scripts" / "presets" / "pptbf"),
+                    str(ext("4.2"))]
+    assert pp.find("Shared", env, "linux") == str(ext("5.0") / "shared.json")
+    assert pp.find("old_cells", env, "linux") == str(ext("4.2") / "old_cells.json")
+    assert pp.find("Legacy", env, "linux").endswith("legacy.json")
+    assert pp.find("nope", env, "linux") is None
+    env2 = dict(env, PPTBF_PRESETS=str(first))
+    assert pp.find("shared", env2, "linux") == str(first / "shared.json")
+    assert pp.find("bricks", env2, "linux") == str(REPO / "presets" / "bricks.json")
+    listed = pp.list_presets(env2, "linux")
+    assert ("bricks", "builtin", str(REPO / "presets" / "bricks.json")) in listed
+    assert ("bricks", "user", str(first / "bricks.json")) in listed
+    # macOS and Windows roots
+    mac = tmp_path / "Library" / "Application Support" / "Blender" / "4.2" / "extensions" / ".user" / "r" / "pptbf" / "presets"
+    _user_preset(mac, "Mac Cells")
+    assert pp.user_preset_dirs({"HOME": str(tmp_path)}, "darwin") == [str(mac)]
+    win = tmp_path / "AppData" / "Blender Foundation" / "Blender" / "4.5" / "extensions" / ".user" / "r" / "pptbf" / "presets"
+    _user_preset(win, "Win Cells")
+    assert pp.user_preset_dirs({"APPDATA": str(tmp_path / "AppData")}, "win32") == [str(win)]
+
+
+def test_cli_bakes_a_user_preset(tmp_path):
+    """`bake --preset NAME` finds a preset saved in a Blender user folder; `presets` lists it;
+    an unknown name lists the user presets too."""
+    cfg = tmp_path / "config"
+    folder = cfg / "blender" / "5.0" / "extensions" / ".user" / "user_default" / "pptbf" / "presets"
+    p = _user_preset(folder, "My Cells", threshold=0.25, jittering=0.125)
+    env = {"XDG_CONFIG_HOME": str(cfg), "HOME": str(tmp_path)}
+    out = tmp_path / "out"
+    out.mkdir()
+    proc = _cli("bake", "--preset", "My Cells", "--size", 48, "--outputs", "mask,pptbf",
+                "--format", "exr", "--out", out, "--quiet", env=env)
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(f.name for f in out.iterdir()) == ["My Cells_mask.exr", "My Cells_pptbf.exr"]
+    raw = sorted(out.glob("*pptbf.exr"))[0]
+    got = read_image(str(raw))[0][..., 0]
+    from addon.core.evaluator import render as ev_render
+    want = ev_render(validate(p, "p"), 48)["pptbf"]
+    assert np.mean(np.abs(got - want) <= 1e-4 * float(want.max())) >= 0.999
+    lst = _cli("presets", env=env)
+    assert lst.returncode == 0 and any(ln.split()[:2] == ["my_cells", "user"]
+                                       for ln in lst.stdout.splitlines()), lst.stdout
+    bad = _cli("bake", "--preset", "nope", "--size", 16, "--outputs", "mask", "--out", out, env=env)
+    assert bad.returncode == 2 and "my_cells" in bad.stderr and "bricks" in bad.stderr, bad.stderr

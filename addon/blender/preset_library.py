@@ -18,13 +18,12 @@ the schema), never executed. A user preset's file name is a slug of its name
 from __future__ import annotations
 
 import os
-import re
 import tempfile
 from dataclasses import dataclass
 
 import bpy
 
-from ..core import params_io
+from ..core import params_io, preset_paths
 from ..core.errors import ParamError
 from . import preferences
 
@@ -34,12 +33,7 @@ __all__ = ["Preset", "BUILTIN_DIR", "builtin_dir", "user_dir", "list_presets", "
 BUILTIN = "BUILTIN"
 USER = "USER"
 
-# <root>/addon/blender/preset_library.py -> <root>/presets
-BUILTIN_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(
-    os.path.abspath(__file__)))), "presets")
-
-_RESERVED = {"con", "prn", "aux", "nul"} | {f"com{i}" for i in range(10)} | \
-    {f"lpt{i}" for i in range(10)}
+BUILTIN_DIR = preset_paths.BUILTIN_DIR
 
 
 @dataclass(frozen=True)
@@ -84,12 +78,7 @@ def user_dir(create: bool = False) -> str:
 
 def preset_stem(name: str) -> str:
     """File name stem of a user preset called ``name``; ValueError if nothing is left."""
-    s = re.sub(r"[^\w\-]+", "_", str(name).strip()).strip("_").lower()[:64].strip("_")
-    if not s:
-        raise ValueError(f"preset name {name!r} needs at least one letter or digit")
-    if s in _RESERVED:
-        s += "_"
-    return s
+    return preset_paths.slug(name)
 
 
 _cache = {}   # path -> ((mtime_ns, size), Preset)
