@@ -41,6 +41,7 @@ __all__ = ["available", "ensure_context", "Job", "render", "GPUUnavailable", "ba
            "band_pixels_for"]
 
 ENTRY_FILE = "pptbf_blender.comp"
+INIT_SCENE = ".PPTBF GPU init"   # the empty scene of ensure_context (render handlers skip it)
 LOCAL = BLENDER_LOCAL_SIZE[0]   # local group size (8 x 8 invocations)
 BAND_PIXELS = 64 * 1024         # pixels per dispatch: ~20-200 ms on a 2-core llvmpipe
 
@@ -80,9 +81,9 @@ def ensure_context() -> None:
         return
     if not bpy.app.background:
         raise GPUUnavailable("the GPU module is not usable here (not in Blender's main thread?)")
-    scene = bpy.data.scenes.new(".PPTBF GPU init")
-    cam = bpy.data.cameras.new(".PPTBF GPU init")
-    obj = bpy.data.objects.new(".PPTBF GPU init", cam)
+    scene = bpy.data.scenes.new(INIT_SCENE)
+    cam = bpy.data.cameras.new(INIT_SCENE)
+    obj = bpy.data.objects.new(INIT_SCENE, cam)
     try:
         scene.collection.objects.link(obj)
         scene.camera = obj

@@ -651,6 +651,8 @@ def _on_render_pre(scene, *_args):
     # Only where the render runs in the main thread (background); the UI keeps its timer.
     if not bpy.app.background or threading.current_thread() is not threading.main_thread():
         return
+    if getattr(scene, "name", "") == gpu_glsl.INIT_SCENE:
+        return      # gpu_glsl.ensure_context's empty render shows no node
     try:
         flush(full=_engine_shows_preview(scene))
     except Exception:
