@@ -6,6 +6,12 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.stamp
+# Blender 4.5 LTS: the manifest claims Blender >= 4.2; `make test-lts` runs the bpy tests on 4.5.
+VENV_LTS := .venv-lts
+PY_LTS := $(VENV_LTS)/bin/python
+STAMP_LTS := $(VENV_LTS)/.stamp
+LTS_TESTS := tests/test_node.py tests/test_osl.py tests/test_bake_operator.py tests/test_panel.py \
+	tests/test_register.py tests/test_extension_build.py
 # Blender's extension tool, shipped inside the bpy wheel (resolved when a recipe runs).
 BLENDER_EXT = $(firstword $(wildcard $(VENV)/lib/python3.11/site-packages/bpy/*/scripts/addons_core/bl_pkg/cli/blender_ext.py))
 
@@ -16,12 +22,13 @@ SYSTEM_PACKAGES := glslang-tools libegl1 libgl1 libgl1-mesa-dri libegl-mesa0 lib
 
 DEMO_PRESETS = cells bricks hexagons
 
-.PHONY: help venv system-deps test test-fast demo gallery bench build validate clean distclean
+.PHONY: help venv venv-lts system-deps test test-fast test-lts demo gallery bench build validate clean distclean
 
 help:
 	@echo "make demo       bake a few presets (mask + raw PPTBF, 512 px PNG) into ./out"
 	@echo "make test       full test suite (installs .venv and Debian packages when missing)"
 	@echo "make test-fast  tests not marked slow"
+	@echo "make test-lts   node, OSL, bake, panel and register tests with Blender 4.5 LTS (.venv-lts)"
 	@echo "make bench      benchmarks"
 	@echo "make build      extension zip into ./dist"
 	@echo "make validate   validate blender_manifest.toml with Blender's extension tool"
@@ -32,6 +39,16 @@ venv: $(STAMP)
 $(STAMP): requirements.txt
 	@if [ ! -x $(PY) ]; then $(PYTHON) -m venv $(VENV); fi
 	$(PY) -m pip install --disable-pip-version-check -q -r requirements.txt
+	@touch $@
+
+venv-lts: $(STAMP_LTS)
+
+# bpy from requirements-lts.txt, every other package pinned as in requirements.txt.
+$(STAMP_LTS): requirements.txt requirements-lts.txt
+	@if [ ! -x $(PY_LTS) ]; then $(PYTHON) -m venv $(VENV_LTS); fi
+	grep -v -E '^[[:space:]]*bpy[=<>!~ ]' requirements.txt > $(VENV_LTS)/requirements-others.txt
+	$(PY_LTS) -m pip install --disable-pip-version-check -q -r requirements-lts.txt \
+		-r $(VENV_LTS)/requirements-others.txt
 	@touch $@
 
 system-deps:
@@ -57,6 +74,10 @@ test: venv system-deps
 test-fast: venv system-deps
 	$(PY) -m pytest -q -m "not slow" tests
 
+test-lts: venv-lts system-deps
+	$(PY_LTS) -c "import bpy; print('Blender', bpy.app.version_string)"
+	$(PY_LTS) -m pytest -q $(LTS_TESTS)
+
 demo: venv
 	@mkdir -p out
 	@for name in $(DEMO_PRESETS); do \
@@ -78,7 +99,8 @@ build: venv
 
 clean:
 	rm -rf out build dist .pytest_cache bench/out
-	find . -path ./$(VENV) -prune -o -name __pycache__ -type d -prune -exec rm -rf {} +
+	find . \( -path ./$(VENV) -o -path ./$(VENV_LTS) \) -prune -o -name __pycache__ -type d -prune \
+		-exec rm -rf {} +
 
 distclean: clean
-	rm -rf $(VENV)
+	rm -rf $(VENV) $(VENV_LTS)

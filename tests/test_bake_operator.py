@@ -47,6 +47,8 @@ if {enable!r}:
 
 def material_with_node(name="Mat", preset="cells"):
     mat = bpy.data.materials.new(name)
+    if mat.node_tree is None:   # Blender < 5.0
+        mat.use_nodes = True
     tree = mat.node_tree
     node = tree.nodes.new(H.NODE)
     tree.nodes.active = node

@@ -7,7 +7,8 @@
     ((i + 0.501)/N, (j + 0.502)/N) — the pixel centre plus the (0.001, 0.002) pixel nudge
     of Blender's bake rasteriser (see addon/blender/osl_bake.py); numpy is evaluated at
     exactly these UVs (the test also shows that the plain centres do not match).
-(b) a saved .blend reopened in a fresh process bakes identically and references no path.
+(b) a saved .blend reopened in a fresh process bakes identically and references no path;
+    also in a process without the add-on (Blender 5.x; 4.x renders an undefined node as nothing).
 (c) copy / delete / group / ungroup / revert around the node; no datablock left over.
 (d) enabling / disabling the extension three times leaves nothing behind.
 (e) EEVEE renders the preview image (not pink, not black), equal to its content.
@@ -226,6 +227,68 @@ print("RESULT " + json.dumps(dict(same=same, diff=diff, under_repo=under_repo, t
     assert r["script_mode"] == "INTERNAL" and r["has_bytecode"], r
     assert not r["includes"], r["includes"]
     assert all(packed for _n, _p, packed in r["images"] if _n.startswith(".PPTBF")), r["images"]
+
+
+def test_saved_blend_renders_without_the_addon(repo_root, shared_dir, tmp_path):
+    """A file saved with the node bakes the same in a bpy that has no PPTBF add-on (the node
+    is undefined there): PPTBF and Random equal, the Mask's white fraction the Coverage."""
+    param_file = _param_files(shared_dir)[7]
+    blend = tmp_path / "self_contained.blend"
+    first = _run(f"""
+H.enable(REPO, preview_resolution=256)
+pio = H.sub("addon.core.params_io")
+S = H.BakeScene(128, osl=True)
+node = S.add_node()
+params = dict(pio.read_paper({param_file!r}), threshold=0.7)
+H.set_params(node, params)
+S.connect(node.outputs["PPTBF"], node.outputs["Random"], node.outputs["Mask"])
+px = S.bake()
+np.save(os.path.join(TMP, "with_addon.npy"), px)
+S.image.use_fake_user = False
+bpy.ops.wm.save_as_mainfile(filepath={str(blend)!r})
+print("RESULT " + json.dumps(dict(white=float(np.mean(px[..., 2] > 0.5)), params=params)))
+""", tmp_path, repo_root)
+    r1 = _result(first)
+
+    # a fresh bpy with its own (empty) user folders: the extension is not even installed
+    second = run_python(f"""
+import json, os, sys
+sys.path.insert(0, {str(TESTS_DIR)!r})
+import numpy as np
+import bpy
+bpy.ops.wm.open_mainfile(filepath={str(blend)!r})
+import node_helpers as H
+class Reuse(H.BakeScene):
+    def __init__(self):
+        self.size = 128
+        self.scene = bpy.context.scene
+        self.object = bpy.data.objects["PPTBF test plane"]
+        self.material = bpy.data.materials["PPTBF test material"]
+        self.tree = self.material.node_tree
+        self.comb = next(n for n in self.tree.nodes if n.bl_idname == "ShaderNodeCombineXYZ")
+        self.tex = next(n for n in self.tree.nodes if n.bl_idname == "ShaderNodeTexImage")
+        self.image = self.tex.image
+S = Reuse()
+px = S.bake()
+first = np.load(os.path.join({str(tmp_path)!r}, "with_addon.npy"))
+print("RESULT " + json.dumps(dict(
+    version=list(bpy.app.version),
+    node_types=sorted({{n.bl_idname for n in S.tree.nodes}}),
+    addon_loaded=any("pptbf" in m for m in sys.modules),
+    white=float(np.mean(px[..., 2] > 0.5)),
+    maxdiff=[float(np.max(np.abs(px[..., c] - first[..., c]))) for c in range(3)],
+    mask_equal=float(np.mean((px[..., 2] > 0.5) == (first[..., 2] > 0.5))))))
+""", cwd=tmp_path, isolate_blender=tmp_path / "blender_user_bare", timeout=600)
+    r2 = _result(second)
+    assert "NodeUndefined" in r2["node_types"] and not r2["addon_loaded"], r2
+    if tuple(r2["version"][:2]) < (5, 0):
+        pytest.skip(f"Blender {r2['version']} renders a node of an unregistered type as nothing "
+                    f"(white {r2['white']:.4f}); 5.0 evaluates its group")
+    assert abs(r1["white"] - 0.7) <= 0.005, r1["white"]
+    assert abs(r2["white"] - 0.7) <= 0.005, r2
+    assert abs(r2["white"] - r1["white"]) <= 0.005, (r1["white"], r2)
+    assert r2["maxdiff"][0] <= 1e-5 and r2["maxdiff"][1] <= 1e-5, r2
+    assert r2["mask_equal"] >= 0.999, r2
 
 
 # --- (c) ------------------------------------------------------------------------------------

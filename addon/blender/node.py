@@ -8,9 +8,11 @@ the preview image and the equalisation curve are kept up to date by ``preview``.
 
 from __future__ import annotations
 
+import threading
 import traceback
 
 import bpy
+from bpy.app.handlers import persistent
 
 from . import node_tree as nt
 from . import preview
@@ -37,6 +39,16 @@ def _enum_property(p):
     items = [(ident, label, desc, value) for value, ident, label, desc in p.choices]
     return bpy.props.EnumProperty(name=p.label, description=p.description, items=items,
                                   default=p.choice(int(p.default))[1], update=_on_enum)
+
+
+def _local_node(node):
+    """``node`` with its owning tree (a Node pointer without one can't be edited safely):
+    the same node found in local data, or None (e.g. linked from a library)."""
+    ptr = node.as_pointer()
+    for _t, other in preview.iter_nodes():
+        if other.as_pointer() == ptr:
+            return other
+    return None
 
 
 def _shared(node) -> bool:
@@ -90,7 +102,19 @@ class ShaderNodePPTBFTexture(bpy.types.ShaderNodeCustomGroup):
         img = nt.inner_image(tree)
         if img is not None:
             nt.set_inner_image(new, img.copy())
-        self.node_tree = new
+        # The copy gets its own inner group. When a whole data-block is copied (material,
+        # node group), Blender calls this before it counts the copy's ID users: re-pointing
+        # ``self`` would take from ``tree`` a user it was never given (4.x: the original's
+        # group drops to 0 users and is left out of the saved file) and count ``new``
+        # twice. Re-pointing the source node instead is counted right in every case (the
+        # source is counted already; ``self`` keeps ``tree`` and is counted with the rest
+        # of the copy, or already was, for a node copied within a tree). ``node`` comes
+        # without its owner, so the source is looked up in the file's data.
+        src = _local_node(node)
+        if src is not None and src != self:
+            src.node_tree = new
+        else:
+            self.node_tree = new
 
     def free(self):
         tree = self.node_tree
@@ -112,6 +136,13 @@ class ShaderNodePPTBFTexture(bpy.types.ShaderNodeCustomGroup):
         nt.collect_garbage()
 
     def update(self):
+        owner = self.id_data
+        if owner is None or getattr(owner, "is_runtime_data", False) or owner.is_evaluated:
+            # A render engine's private copy of the tree (4.x: EEVEE flattens a copy of the
+            # material's tree and runs this on it after linking constants to every unlinked
+            # group input, Vector included): never rewire it, that would route the constant
+            # to the script and the preview instead of the UV.
+            return
         tree = self.node_tree
         vec = self.inputs.get("Vector")
         if tree is None or vec is None:
@@ -119,6 +150,7 @@ class ShaderNodePPTBFTexture(bpy.types.ShaderNodeCustomGroup):
         linked = vec.is_linked
         if nt.vector_is_linked(tree) != linked:
             nt.set_vector_linked(tree, linked)
+            _rewired.add(tree.name)
 
     def draw_buttons(self, context, layout):
         col = layout.column(align=True)
@@ -136,6 +168,55 @@ class ShaderNodePPTBFTexture(bpy.types.ShaderNodeCustomGroup):
 
 ShaderNodePPTBFTexture.__annotations__.update(
     {p.name: _enum_property(p) for p in nt.ENUM_PARAMS})
+
+
+# --- links changed during a node-tree update -----------------------------------------------
+# update() runs inside Blender's node-tree update pass. Blender 4.x does not pass on the
+# links changed there in *another* tree (the inner group): the group reads right from
+# Python, but renders (Cycles) keep using its previous wiring until its links change
+# again. So the inner groups rewired by update() are relinked once more from outside the
+# pass: before a bake or render, and after the next depsgraph update (UI, viewport).
+_rewired = set()          # names of inner groups rewired by update()
+
+
+def commit_rewired():
+    """Relink (same wiring) the inner groups that update() rewired; see above."""
+    if not _rewired or threading.current_thread() is not threading.main_thread():
+        return
+    names = list(_rewired)
+    _rewired.clear()
+    for name in names:
+        tree = bpy.data.node_groups.get(name)
+        if tree is not None and tree.library is None and tree.get(nt.TAG) == "inner":
+            try:
+                nt.relink_vector(tree)
+            except Exception:
+                traceback.print_exc()
+
+
+@persistent
+def _on_commit(*_args):
+    commit_rewired()
+
+
+@persistent
+def _on_save_pre(*_args):
+    """Before a save: each node's values also into its inner group (see
+    ``node_tree.store_socket_values``), so that the file renders the same without the add-on."""
+    commit_rewired()
+    for _tree, node in preview.iter_nodes():
+        tree = node.node_tree
+        if tree is None or tree.library is not None:
+            continue
+        try:
+            nt.ensure_param_nodes(tree)
+            nt.store_socket_values(tree, node)
+        except Exception:
+            traceback.print_exc()
+
+
+_HANDLERS = (("depsgraph_update_post", _on_commit), ("object_bake_pre", _on_commit),
+             ("render_pre", _on_commit), ("save_pre", _on_save_pre))
 
 
 def _menu_draw(self, context):
@@ -156,6 +237,10 @@ _appended = []
 
 def register():
     bpy.utils.register_class(ShaderNodePPTBFTexture)
+    for name, fn in _HANDLERS:
+        lst = getattr(bpy.app.handlers, name)
+        if fn not in lst:
+            lst.append(fn)
     for name in _MENUS:
         menu = getattr(bpy.types, name, None)
         if menu is not None:
@@ -164,6 +249,11 @@ def register():
 
 
 def unregister():
+    for name, fn in _HANDLERS:
+        lst = getattr(bpy.app.handlers, name)
+        while fn in lst:
+            lst.remove(fn)
+    _rewired.clear()
     while _appended:
         menu = _appended.pop()
         try:

@@ -5,8 +5,9 @@
   mode running the Text ``.pptbf.osl`` (``osl/pptbf.osl`` with every ``#include`` inlined,
   so the file needs nothing outside itself), compiled once per file (the bytecode is
   stored in the node and saved with the file). Its ``OSLActive`` output defaults to 0:
-  where the Script node does not run (EEVEE, Cycles SVM) its links are dropped and the
-  group output reads 0.
+  where the Script node does not run (EEVEE, Cycles SVM) its links are dropped (5.x) or
+  its own output defaults are read (4.x; set to 0 after compiling), and the group
+  output reads 0.
 * ``.PPTBF Texture`` — one per node (the node's ``node_tree``): the sockets generated from
   the schema, the shared OSL group, the preview image, the fallback mixes, the
   equalisation curve (sum of clamped ramps, three per vector Map Range node) and the mask.
@@ -195,6 +196,10 @@ def ensure_osl_group():
 
 def _update_osl_group(tree, src, h):
     """(Re)build the Script node of a shared OSL group with the source ``src``."""
+    # Before the Script node is touched: setting its mode / text makes Blender call the
+    # render engine's ``update_script_node`` (Cycles imports ``oslquery`` there), which
+    # needs the bundled modules on sys.path (bpy as a module, 4.2 .. 5.x).
+    osl_bake._expose()
     nodes = tree.nodes
     if "Group Input" not in nodes:
         nodes.new("NodeGroupInput").location = (-400, 0)
@@ -204,18 +209,33 @@ def _update_osl_group(tree, src, h):
     if script is None:
         script = nodes.new("ShaderNodeScript")
         script.name = "PPTBF Script"
-    script.mode = 'INTERNAL'
     text = script.script
     if text is None:
         text = bpy.data.texts.new(TEXT_NAME)
         text.use_fake_user = False      # texts get one by default: let it go with the group
         text[TAG] = "osl"
-        script.script = text
     if text.as_string() != src:
         text.from_string(src)
+    # (the text holds the source before the node gets it: assigning it may compile it)
+    if script.script != text:
+        script.script = text
+    if script.mode != 'INTERNAL':
+        script.mode = 'INTERNAL'
     _compile(script)
+    _zero_script_outputs(script)
     _wire_osl_group(tree, script)
     tree[SOURCE_HASH] = h
+
+
+def _zero_script_outputs(script):
+    """Output sockets of the Script node default to 0 (the compiler gives them the
+    shader's defaults, OSLActive = 1). Where the script does not run, Blender 4.x
+    (EEVEE, Cycles SVM) reads these values instead of dropping the links: with
+    OSLActive = 1 the fallback mixes would pick the (then 0) script outputs, not the
+    preview image, and the node would render black."""
+    for sock in script.outputs:
+        if hasattr(sock, "default_value") and sock.default_value != 0.0:
+            sock.default_value = 0.0
 
 
 def collect_garbage():
@@ -237,6 +257,10 @@ def upgrade_osl_groups():
     for g in groups:
         if g.get(SOURCE_HASH) != h:
             _update_osl_group(g, src, h)
+        else:
+            script = g.nodes.get("PPTBF Script")
+            if script is not None:
+                _zero_script_outputs(script)     # files saved before outputs defaulted to 0
 
 
 # --- the per-node group ---------------------------------------------------------------------
@@ -308,9 +332,7 @@ def build_inner_group(image):
 
     og = _node(tree, "ShaderNodeGroup", "PPTBF OSL", (-500, 0), "PPTBF (OSL)")
     og.node_tree = osl
-    for p in SOCKET_PARAMS:
-        if p.index is not None:
-            links.new(gi.outputs[p.label], og.inputs[p.name])
+    ensure_param_nodes(tree)
     og.inputs["domain_scale"].default_value = DOMAIN_SCALE
     og.inputs["shift_x"].default_value = SHIFT[0]
     og.inputs["shift_y"].default_value = SHIFT[1]
@@ -396,6 +418,118 @@ def build_inner_group(image):
     return tree
 
 
+# --- parameter values held in the inner group (a file that renders without the add-on) -------
+#
+# The parameter values live on the node's sockets, which only the registered node type
+# passes on. Where the add-on is not installed the node is undefined; Blender 5.x still
+# evaluates its group, but without its inputs: a link from the Group Input is dropped and
+# the socket it fed reads its own default value; for an int input read through a float
+# socket (the implicit conversion) that is 0; into a nested group (the OSL group) the
+# drop is passed on down to the Script node, whose defaults are shared by all nodes.
+# (Blender 4.x renders an undefined node as nothing at all.) So each file parameter goes
+# to the OSL group through a node of this group that holds the value as a default of its
+# own (written before every save, :func:`store_socket_values`):
+#   float: Group Input -> "Param <name>" (Math x + 0: exact) -> OSL group
+#   int:   Group Input -> "Param <name>" (Mix: A = input, B = saved value,
+#          factor = "Add-on Absent") -> OSL group
+# "Add-on Absent" is Coverage < -1e29 with the default -1e30: 0 wherever the node's
+# inputs arrive (Coverage is in [0, 1]), 1 where they are dropped. The Mask's
+# "One Minus Coverage" holds the saved Coverage the same way. With the add-on the links
+# win and the held values are never read.
+PARAM_NODE = "Param {}"          # the node passing parameter {schema name} on
+ABSENT_NODE = "Add-on Absent"
+_ABSENT_DEFAULT, _ABSENT_LIMIT = -1.0e30, -1.0e29
+
+
+def _relink(links, src, dst):
+    if dst.links and dst.links[0].from_socket == src:
+        return False
+    for link in list(dst.links):
+        links.remove(link)
+    links.new(src, dst)
+    return True
+
+
+def ensure_param_nodes(tree) -> bool:
+    """Create / wire the parameter-holding nodes (see above); whether anything changed
+    (groups from older versions link the Group Input to the OSL group directly)."""
+    nodes, links = tree.nodes, tree.links
+    gi, og = nodes.get("Group Input"), nodes.get("PPTBF OSL")
+    cov = gi.outputs.get(schema.THRESHOLD.label) if gi is not None else None
+    if og is None or cov is None:
+        return False
+    changed = False
+    x0, y0 = og.location.x - 170, og.location.y + 240
+    absent = nodes.get(ABSENT_NODE)
+    if absent is None:
+        absent = _node(tree, "ShaderNodeMath", ABSENT_NODE, (x0 - 180, y0 + 40))
+        absent.operation = 'LESS_THAN'
+        absent.use_clamp = False
+        absent.hide = True
+        absent.inputs[0].default_value = _ABSENT_DEFAULT
+        absent.inputs[1].default_value = _ABSENT_LIMIT
+        changed = True
+    changed |= _relink(links, cov, absent.inputs[0])
+    for k, p in enumerate(q for q in SOCKET_PARAMS if q.index is not None):
+        src, dst = gi.outputs.get(p.label), og.inputs.get(p.name)
+        if src is None or dst is None:
+            continue
+        name = PARAM_NODE.format(p.name)
+        m = nodes.get(name)
+        if m is None:
+            if p.kind == "int":
+                m = _node(tree, "ShaderNodeMix", name, (x0, y0 - 24 * k))
+                m.data_type = 'FLOAT'
+                m.clamp_factor = True
+                _sock(m.inputs, "B_Float").default_value = float(p.default)
+            else:
+                m = _node(tree, "ShaderNodeMath", name, (x0, y0 - 24 * k))
+                m.operation = 'ADD'
+                m.use_clamp = False
+                m.inputs[0].default_value = float(p.default)
+                m.inputs[1].default_value = 0.0
+            m.hide = True
+            changed = True
+        if p.kind == "int":
+            changed |= _relink(links, absent.outputs[0], _sock(m.inputs, "Factor_Float"))
+            changed |= _relink(links, src, _sock(m.inputs, "A_Float"))
+            out = _sock(m.outputs, "Result_Float")
+        else:
+            changed |= _relink(links, src, m.inputs[0])
+            out = m.outputs[0]
+        changed |= _relink(links, out, dst)
+    return changed
+
+
+def store_socket_values(tree, node) -> int:
+    """Write the parameter values of ``node`` (its unlinked-or-not socket values) into the
+    nodes of its inner group that hold them (see above); returns how many changed."""
+    if tree is None or tree.library is not None:
+        return 0
+    changed = 0
+
+    def put(sock, value):
+        nonlocal changed
+        if sock is not None and sock.default_value != value:
+            sock.default_value = value
+            changed += 1
+
+    for p in SOCKET_PARAMS:
+        sock = node.inputs.get(p.label)
+        if sock is None:
+            continue
+        value = float(sock.default_value)
+        if p.index is None:           # Coverage
+            om = tree.nodes.get("One Minus Coverage")
+            put(om.inputs[1] if om is not None else None, value)
+            continue
+        m = tree.nodes.get(PARAM_NODE.format(p.name))
+        if m is None:
+            continue
+        put(_sock(m.inputs, "B_Float") if m.bl_idname == "ShaderNodeMix" else m.inputs[0], value)
+    return changed
+
+
 def set_enum_inputs(tree, values: dict):
     """Set the enum parameters (schema name -> int) on the OSL group node of ``tree``."""
     og = tree.nodes.get("PPTBF OSL")
@@ -425,6 +559,20 @@ def set_vector_linked(tree, linked: bool):
     for dst in (og.inputs["Vector"], img.inputs["Vector"]):
         if dst.links and dst.links[0].from_socket == src:
             continue
+        for link in list(dst.links):
+            links.remove(link)
+        links.new(src, dst)
+
+
+def relink_vector(tree):
+    """Remove and add again the links feeding the script and the preview their Vector
+    (same wiring): makes Blender take note of them (see ``node.commit_rewired``)."""
+    nodes, links = tree.nodes, tree.links
+    for dst in (n.inputs["Vector"] for n in (nodes.get("PPTBF OSL"), nodes.get("Preview"))
+                if n is not None):
+        if not dst.links:
+            continue
+        src = dst.links[0].from_socket
         for link in list(dst.links):
             links.remove(link)
         links.new(src, dst)

@@ -44,17 +44,27 @@ PARAM_SOCKETS = (
     "feature_curvature", "feature_orientation",
 )
 
-_exposed = False
-
 
 def _expose():
-    """Make Cycles' OSL compiler and oslquery importable (bpy as a module)."""
-    global _exposed
-    if not _exposed:
-        fn = getattr(bpy.utils, "expose_bundled_modules", None)
-        if fn is not None:
-            fn()
-        _exposed = True
+    """Make Cycles' OSL compiler and oslquery importable (bpy as a module).
+
+    ``bpy.utils.expose_bundled_modules`` (Blender as a Python module) puts the bundled
+    site-packages (oslquery, OpenImageIO) on ``sys.path``; where it is missing, the same
+    folder is added by hand. Idempotent and cheap: called before every compilation.
+    """
+    fn = getattr(bpy.utils, "expose_bundled_modules", None)
+    if fn is not None:
+        fn()
+        return
+    if not getattr(bpy.app, "module", False):
+        return                  # the Blender executable: already on sys.path
+    import sys
+    folder = os.path.join(bpy.utils.resource_path('LOCAL'), "python", "lib")
+    if sys.platform != "win32":
+        folder = os.path.join(folder, "python{:d}.{:d}".format(*sys.version_info[:2]))
+    folder = os.path.join(folder, "site-packages")
+    if os.path.isdir(folder) and folder not in sys.path:
+        sys.path.insert(0, folder)
 
 
 def prepare_osl_dir(tables=None, osl_dir=None) -> str:
