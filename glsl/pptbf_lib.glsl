@@ -995,15 +995,9 @@ float pptbf_cdist2(vec2 z, vec2 p, vec2 dl, vec2 dr, float larp, int mode)
 {
   float dx = z.x - p.x;
   float dy = z.y - p.y;
-  if (mode == 1) {
-    return pow(dx * dx + dy * dy, 0.5);
-  }
-  float m = pptbf_max(abs(dx) / ((dx < 0.0) ? dl.x : dr.x), abs(dy) / ((dy < 0.0) ? dl.y : dr.y));
-  if (mode == 2) {
-    return m;
-  }
   float n = pow(dx * dx + dy * dy, 0.5);
-  return (1.0 - larp) * n + larp * m;
+  float m = pptbf_max(abs(dx) / ((dx < 0.0) ? dl.x : dr.x), abs(dy) / ((dy < 0.0) ? dl.y : dr.y));
+  return (mode == 1) ? n : ((mode == 2) ? m : (1.0 - larp) * n + larp * m);
 }
 
 float pptbf_len(vec2 v)
@@ -1111,6 +1105,9 @@ float pptbf_cellular(vec2 q, vec2 p, int s0, float rE, float rho0, PptbfPoints S
 
         /* nz = nearest(zt) (cclosest) */
         int nz = 0;
+        int nex = 0;
+        int klo = 0;
+        int khi = 0;
         bool full = (G.mode == 0);
         if (!full) {
           PPTBF_EXACT float a1 = 3.0e38;
@@ -1192,22 +1189,28 @@ float pptbf_cellular(vec2 q, vec2 p, int s0, float rE, float rho0, PptbfPoints S
             full = true; /* three or more candidates (rare) */
           }
           else if (a2 <= thr) {
-            PPTBF_EXACT float e1 = pptbf_cdist2(zt, G.p[i1], G.dl[i1], G.dr[i1], larp, G.mode);
-            PPTBF_EXACT float e2 = pptbf_cdist2(zt, G.p[i2], G.dl[i2], G.dr[i2], larp, G.mode);
-            nz = (e2 < e1 || (e2 == e1 && i2 < i1)) ? i2 : i1;
+            nex = 2; /* two candidates: their exact D, in index order */
+            klo = min(i1, i2);
+            khi = max(i1, i2);
           }
           else {
             nz = i1;
           }
         }
         if (full) {
-          PPTBF_EXACT float bd = pptbf_cdist2(zt, G.p[0], G.dl[0], G.dr[0], larp, 0);
-          for (int k = 1; k < G.n; k++) {
-            PPTBF_EXACT float d = pptbf_cdist2(zt, G.p[k], G.dl[k], G.dr[k], larp, 0);
-            if (d < bd) {
-              bd = d;
-              nz = k;
-            }
+          nex = G.n;
+        }
+        /* exact D_c of the candidates (two, or all points), scanned in index order: the first
+         * strict minimum. One loop for both cases (llvmpipe runs a loop body at least once and
+         * both sides of an if: one evaluation per step when no candidate needs it). In modes 1 - 3
+         * the formula equals the mode's D exactly (0 * e = 0 and 0 * |z - p| = 0 for finite e). */
+        PPTBF_EXACT float bd = 0.0;
+        for (int e = 0; e < nex; e++) {
+          int k = (nex == 2) ? ((e == 0) ? klo : khi) : e;
+          PPTBF_EXACT float d = pptbf_cdist2(zt, G.p[k], G.dl[k], G.dr[k], larp, 0);
+          if (e == 0 || d < bd) {
+            bd = d;
+            nz = k;
           }
         }
 
@@ -1383,7 +1386,15 @@ void pptbf_eval(vec2 uv, PptbfParams P, out float value, out float random)
     nl[k] = n;
     dd[k] = pptbf_cdist_n(n, dk.x, dk.y, S.p[k], S.c[k], S.h[k], P.larp);
   }
-  int npp = min(S.n, PPTBF_MAXNB);
+  /* classical window with omega = 1 and coeff1 = 0 for the cells r >= 1: W_r = 0 + 0 * G = 0 for
+   * every r >= 1 (G is clamped to [0, 1]), which adds 0 to wsum and skips the cell's features, so
+   * only the nearest cell is needed (one selection pass, one window, one feature loop) */
+  bool classic = !(P.bomb == 3 || P.bomb == 4); /* window weights used */
+  float esig = exp(-1.0 * P.sigw);
+  float cden = 1.0 - esig;
+  float c1rest = (P.omega * (esig - esig)) / cden; /* coeff1 of the cells r >= 1 (cv = 0) */
+  bool only0 = classic && c1rest == 0.0 && (1.0 - P.omega) == 0.0;
+  int npp = only0 ? 1 : min(S.n, PPTBF_MAXNB);
   int sig[PPTBF_MAXNB];
   for (int r = 0; r < npp; r++) {
     int mu = 0;
@@ -1399,7 +1410,6 @@ void pptbf_eval(vec2 uv, PptbfParams P, out float value, out float random)
   }
 
   /* per-pixel constants */
-  bool classic = !(P.bomb == 3 || P.bomb == 4); /* window weights used */
   bool kernels = (PPTBF_HAS_SUM && (P.bomb == 1 || P.bomb == 2)) || (PPTBF_HAS_PRIO && P.bomb == 3) ||
                  (PPTBF_HAS_MAX && P.bomb == 4); /* feature kernels evaluated */
   float F = (P.winshape == 0) ? 1.5 : 1.0;
@@ -1407,9 +1417,6 @@ void pptbf_eval(vec2 uv, PptbfParams P, out float value, out float random)
     F = F * 0.4;
   }
   float eF = exp(-2.0 * F);
-  float esig = exp(-1.0 * P.sigw);
-  float cden = 1.0 - esig;
-  float c1rest = (P.omega * (esig - esig)) / cden; /* coeff1 of the cells r >= 1 (cv = 0) */
   float invpf = 1.0 / P.pf;
   float pow2eta = pow(2.0, P.eta);
   float texp = 1.0 / (0.0001 + P.tau);
@@ -1442,11 +1449,17 @@ void pptbf_eval(vec2 uv, PptbfParams P, out float value, out float random)
   }
 #endif
 
+  /* pass 1, the cells in neighbour order: window draws and weights (§5.1, §5.2); without feature
+   * kernels the cell's feature is a constant and the cell is accumulated here; with kernels the
+   * cells to evaluate (classic: W != 0; bombing 3, 4: all) are listed for pass 2 */
+  int nlist = 0;
+  int ntot = 0; /* pass-2 iterations: sum of max(J, 1) over the listed cells */
+  int lk[PPTBF_MAXNB];
+  int lj[PPTBF_MAXNB];
+  float lw[PPTBF_MAXNB];
   for (int r = 0; r < npp; r++) {
     int kk = sig[r];
     vec2 p = S.p[kk];
-    vec2 c = S.c[kk];
-    vec2 h = S.h[kk];
     /* window draws (§5.1) */
     uint sw = pptbf_window_seed(p, phi0);
     float rho = 0.5 * pptbf_next(sw) + 0.5;
@@ -1460,7 +1473,6 @@ void pptbf_eval(vec2 uv, PptbfParams P, out float value, out float random)
     if (classic) {
       /* classical window (§5.2) */
       vec2 dq = q - p;
-      float rE = pptbf_len(dq);
       float rN = nl[kk];
       if (P.pw > 2.0) {
         rN = (P.pw - 2.0) * pptbf_max(abs(dq.x), abs(dq.y)) + (1.0 - (P.pw - 2.0)) * rN;
@@ -1488,64 +1500,107 @@ void pptbf_eval(vec2 uv, PptbfParams P, out float value, out float random)
       }
       W = coeff1 + (1.0 - P.omega) * G;
       wsum = wsum + W;
-      if (W == 0.0) {
-        continue; /* W * feat = 0: the cell's features need not be evaluated */
+    }
+    if (kernels) {
+      if (!classic || W != 0.0) { /* W = 0: W * feat = 0, the features need not be evaluated */
+        lk[nlist] = kk;
+        lj[nlist] = J;
+        lw[nlist] = W;
+        nlist++;
+        ntot += max(J, 1);
       }
     }
+    else if (classic && W != 0.0) {
+      float feat = (P.bomb == 0 || P.bomb == 5) ? 1.0 : 0.0;
+      if (J > 0) {
+        feat = 1.0;
+      }
+      if (P.bomb == 1) {
+        feat = 0.5 * feat + 0.5;
+      }
+      else if (P.bomb == 2) {
+        feat = feat / jdiv;
+      }
+      if (P.bomb != 0) {
+        feat = (feat * cphi) * cphi + ((1.0 - feat) * sphi) * sphi;
+      }
+      vv = vv + W * feat;
+    }
+  }
 
-    /* feature (§6.1 - §6.4) */
-    float feat = (P.bomb == 0 || P.bomb == 5) ? 1.0 : 0.0;
-    if (kernels) {
-      uint sf = pptbf_feature_seed(p, phi0);
-      for (int i = 0; i < J; i++) {
-        float va = pptbf_next(sf);
-        float pr = pptbf_next(sf) * 0.5 + 0.5;
-        float dlx = pptbf_next(sf);
-        float dly = pptbf_next(sf);
-        float dg = pptbf_next(sf);
-        float db = pptbf_next(sf);
-        if (PPTBF_HAS_PRIO && P.bomb == 3 && !(prmax < pr)) {
-          continue; /* cannot win the priority test */
-        }
-        float lx = c.x + (dlx * 0.99) * h.x;
-        float ly = c.y + (dly * 0.99) * h.y;
-        lx = P.wc * p.x + (1.0 - P.wc) * lx;
-        ly = P.wc * p.y + (1.0 - P.wc) * ly;
-        float ddx = (q.x - lx) / h.x;
-        float ddy = (q.y - ly) / h.y;
-        float gam = P.theta * dg;
-        float bsig = P.sigf * (1.0 + ((db + 1.0) / 2.0) * P.sigv);
-        float xix;
-        float xiy;
-        if (P.theta == 0.0) {
-          /* gamma = +-0: cos = 1, sin = +-0 */
-          xix = ddx;
-          xiy = ddy / pow2eta;
-        }
-        else {
-          float cg = cos(-gam);
-          float sg = sin(-gam);
-          xix = ddx * cg + ddy * sg;
-          xiy = ((-ddx) * sg + ddy * cg) / pow2eta;
-        }
-        float df = pptbf_norm(xix, xiy, P.pf, invpf);
-        float d = df / (F / bsig);
-        float w = 1.0 - d;
-        if (w < 0.0) {
-          w = 0.0;
-        }
-        float ed = exp(-d);
-        if (PPTBF_HAS_PRIO && P.bomb == 3 && !(w > 0.0)) {
-          continue;
-        }
-        if (PPTBF_HAS_MAX && P.bomb == 4 && mmax >= ed * 1.01) {
-          continue; /* s * exp(-d) <= exp(-d) (s <= 1 + tiny): cannot exceed the maximum */
-        }
-        float s = s_nofreq;
-        if (P.freq != 0) {
-          float rad = sqrt(((xix * xix) * P.kappa) * P.kappa + xiy * xiy);
-          s = pow(0.5 + 0.5 * cos(pifreq * rad), texp);
-        }
+  /* pass 2, the feature kernels (§6.1 - §6.4) of the listed cells, in order, as one flat loop
+   * over (cell, kernel): each invocation advances through its own cells (a SIMD rasteriser runs
+   * the longest invocation's total instead of the sum over cells of the longest J; a cell with
+   * J = 0 takes one iteration without a kernel) */
+  int m = 0;
+  int ik = 0;
+  uint sf = 0u;
+  vec2 p = vec2(0.0);
+  vec2 c = vec2(0.0);
+  vec2 h = vec2(0.0);
+  float W = 0.0;
+  int J = 0;
+  float feat = 0.0;
+  for (int it = 0; it < ntot; it++) {
+    if (ik == 0) {
+      int kk = lk[m];
+      p = S.p[kk];
+      c = S.c[kk];
+      h = S.h[kk];
+      W = lw[m];
+      J = lj[m];
+      sf = pptbf_feature_seed(p, phi0);
+      feat = 0.0; /* bombing 1 - 4 */
+    }
+    if (ik < J) {
+      float va = pptbf_next(sf);
+      float pr = pptbf_next(sf) * 0.5 + 0.5;
+      float dlx = pptbf_next(sf);
+      float dly = pptbf_next(sf);
+      float dg = pptbf_next(sf);
+      float db = pptbf_next(sf);
+      /* bombing 3: a kernel that cannot win the priority test is not evaluated */
+      bool live = !(PPTBF_HAS_PRIO && P.bomb == 3 && !(prmax < pr));
+      float lx = c.x + (dlx * 0.99) * h.x;
+      float ly = c.y + (dly * 0.99) * h.y;
+      lx = P.wc * p.x + (1.0 - P.wc) * lx;
+      ly = P.wc * p.y + (1.0 - P.wc) * ly;
+      float ddx = (q.x - lx) / h.x;
+      float ddy = (q.y - ly) / h.y;
+      float gam = P.theta * dg;
+      float bsig = P.sigf * (1.0 + ((db + 1.0) / 2.0) * P.sigv);
+      float xix;
+      float xiy;
+      if (P.theta == 0.0) {
+        /* gamma = +-0: cos = 1, sin = +-0 */
+        xix = ddx;
+        xiy = ddy / pow2eta;
+      }
+      else {
+        float cg = cos(-gam);
+        float sg = sin(-gam);
+        xix = ddx * cg + ddy * sg;
+        xiy = ((-ddx) * sg + ddy * cg) / pow2eta;
+      }
+      float df = pptbf_norm(xix, xiy, P.pf, invpf);
+      float d = df / (F / bsig);
+      float w = 1.0 - d;
+      if (w < 0.0) {
+        w = 0.0;
+      }
+      float ed = exp(-d);
+      if (PPTBF_HAS_PRIO && P.bomb == 3 && !(w > 0.0)) {
+        live = false;
+      }
+      if (PPTBF_HAS_MAX && P.bomb == 4 && mmax >= ed * 1.01) {
+        live = false; /* s * exp(-d) <= exp(-d) (s <= 1 + tiny): cannot exceed the maximum */
+      }
+      float s = s_nofreq;
+      if (P.freq != 0) {
+        float rad = sqrt(((xix * xix) * P.kappa) * P.kappa + xiy * xiy);
+        s = pow(0.5 + 0.5 * cos(pifreq * rad), texp);
+      }
+      if (live) {
         if (PPTBF_HAS_SUM && P.bomb == 1) {
           float A = (va < 0.0) ? -0.25 + 0.75 * va : 0.25 + 0.75 * va;
           feat = feat + (s * A) * ed;
@@ -1560,28 +1615,28 @@ void pptbf_eval(vec2 uv, PptbfParams P, out float value, out float random)
           }
         }
         else if (PPTBF_HAS_MAX) {
-          float m = s * ed;
-          if (mmax < m) {
-            vv = m;
-            mmax = m;
+          float mv = s * ed;
+          if (mmax < mv) {
+            vv = mv;
+            mmax = mv;
           }
         }
       }
     }
-    else if (J > 0) {
-      feat = 1.0;
-    }
-    if (P.bomb == 1) {
-      feat = 0.5 * feat + 0.5;
-    }
-    else if (P.bomb == 2) {
-      feat = feat / jdiv;
-    }
-    if (P.bomb != 0) {
-      feat = (feat * cphi) * cphi + ((1.0 - feat) * sphi) * sphi;
-    }
-    if (classic) {
-      vv = vv + W * feat;
+    ik++;
+    if (ik >= J) { /* the cell's last kernel: its feature value */
+      if (P.bomb == 1) {
+        feat = 0.5 * feat + 0.5;
+      }
+      else if (P.bomb == 2) {
+        feat = feat / jdiv;
+      }
+      feat = (feat * cphi) * cphi + ((1.0 - feat) * sphi) * sphi; /* bombing != 0 */
+      if (classic) {
+        vv = vv + W * feat;
+      }
+      m++;
+      ik = 0;
     }
   }
   if (classic && P.winshape == 0 && wsum > 0.0) {
