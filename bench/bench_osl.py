@@ -7,7 +7,9 @@ SIZE^2 (paper domain, domain_scale = SIZE, project tables). Reports the bake ope
 time and Mpx/s, the process CPU time, and the steady-state rate without the fixed cost.
 Baseline in the same process: Blender's Voronoi Texture (Smooth F1) baked the same way.
 
-Usage: python bench/bench_osl.py [SIZE] [--files a,b,...] [--reps N]
+Usage: python bench/bench_osl.py [SIZE] [--files a,b,...] [--reps N] [--osl-dir DIR]
+(--osl-dir: bake the shader of another folder, e.g. a copy of an earlier osl/, for a
+before/after comparison on the same machine.)
 Record the figures in docs/osl.md ("Speed").
 """
 from __future__ import annotations
@@ -36,6 +38,7 @@ def main(argv=None) -> int:
     ap.add_argument("size", nargs="?", type=int, default=1024)
     ap.add_argument("--files", default=None)
     ap.add_argument("--reps", type=int, default=1)
+    ap.add_argument("--osl-dir", default=None)
     args = ap.parse_args(argv)
 
     import numpy as np
@@ -77,8 +80,8 @@ def main(argv=None) -> int:
         params = {p.name: (int(math.trunc(float(np.float32(v)))) if p.is_integer
                            else float(np.float32(v)))
                   for p, v in zip(schema.PARAMS, e["params"])}
-        small = best(lambda: osl_bake.bake_osl(params, 8, n))
-        big = best(lambda: osl_bake.bake_osl(params, n, n))
+        small = best(lambda: osl_bake.bake_osl(params, 8, n, osl_dir=args.osl_dir))
+        big = best(lambda: osl_bake.bake_osl(params, n, n, osl_dir=args.osl_dir))
         rate = mpx / big[0]
         steady = mpx / max(big[0] - small[0], 1e-9)
         ratio = big[0] / vor[0]

@@ -294,12 +294,13 @@ void pptbf_emit(output int sh, output int sl, int draws, float scx, float scy, f
         ry = (w2 * pptbf_next(sh, sl)) * 0.9;
     }
     if (n < PPTBF_MAXPTS) {
-        px[n] = scx + rx;
-        py[n] = scy + ry;
-        qcx[n] = scx;
-        qcy[n] = scy;
-        qhx[n] = w;
-        qhy[n] = w2;
+        int m = PPTBF_IX(n, PPTBF_MAXPTS);
+        px[m] = scx + rx;
+        py[m] = scy + ry;
+        qcx[m] = scx;
+        qcy[m] = scy;
+        qhx[m] = w;
+        qhy[m] = w2;
         n += 1;
     }
 }
@@ -322,7 +323,8 @@ void pptbf_pointset(int perm[1024], float cx[9], float cy[9], float hx[9], float
         float dh = fabs(hhx - hhy);
         float Lx = chx - hhx;
         float By = chy - hhy;
-        if (dh < 0.1 && zeta < psi) {
+        // (psi > 0 first: with psi = 0, zeta < psi is false and the sub-division code folds away)
+        if (psi > 0.0 && dh < 0.1 && zeta < psi) {
             float Yx = 0.179999992 * pptbf_next(sh, sl);   // k = fl(0.2*0.9) (§4.3 note)
             float chix = 0.5 + Yx, omx = 0.5 - Yx;
             float Yy = 0.179999992 * pptbf_next(sh, sl);
@@ -339,7 +341,7 @@ void pptbf_pointset(int perm[1024], float cx[9], float cy[9], float hx[9], float
             pptbf_emit(sh, sl, draws, rcx, bcy, w2x, w1y, px, py, qcx, qcy, qhx, qhy, n);
             pptbf_emit(sh, sl, draws, lcx, tcy, w1x, w2y, px, py, qcx, qcy, qhx, qhy, n);
             pptbf_emit(sh, sl, draws, rcx, tcy, w2x, w2y, px, py, qcx, qcy, qhx, qhy, n);
-        } else if (hhx > hhy + 0.1 && zeta < psi) {
+        } else if (psi > 0.0 && hhx > hhy + 0.1 && zeta < psi) {
             float X = 0.2 * (0.5 * pptbf_next(sh, sl) + 0.5);
             float chix = 0.4 + X, omx = 0.6 - X;
             float w1x = ((chix * 2.0) * hhx) * 0.5;
@@ -349,7 +351,7 @@ void pptbf_pointset(int perm[1024], float cx[9], float cy[9], float hx[9], float
             pptbf_emit(sh, sl, draws, Lx + w1x, ccy, w1x, wy, px, py, qcx, qcy, qhx, qhy, n);
             pptbf_emit(sh, sl, draws, (Lx + (chix * 2.0) * hhx) + w2x, ccy, w2x, wy,
                        px, py, qcx, qcy, qhx, qhy, n);
-        } else if (hhy > hhx + 0.1 && zeta < psi) {
+        } else if (psi > 0.0 && hhy > hhx + 0.1 && zeta < psi) {
             float X = 0.2 * (0.5 * pptbf_next(sh, sl) + 0.5);
             float chiy = 0.4 + X, omy = 0.6 - X;
             float wx = ((1.0 * 2.0) * hhx) * 0.5;
@@ -466,18 +468,31 @@ float pptbf_pnorm(float dx, float dy, float p)
     return pptbf_pow(pptbf_pow(ax, p) + pptbf_pow(ay, p), 1.0 / p);
 }
 
-// Cell-aware distance D_c (§4.6) of q = (x1, y1) to the point (x2, y2) of cell (c, h).
+// Cell-aware distance D_c (§4.6) of q = (x1, y1) to the point (x2, y2) of cell (c, h); lp:
+// its Lp part.
+float pptbf_dc_lp(float x1, float y1, float x2, float y2, float cx, float cy, float hx,
+                  float hy, float pn, float lam, output float lp)
+{
+    float dx = x1 - x2, dy = y1 - y2;
+    lp = pptbf_pnorm(dx, dy, pn);
+    if (lam == 0.0)
+        return lp;             // (1 - 0)*lp + 0*max(e) = lp for finite e
+    // e_x = (dx < 0) ? (-dx) / ((x2 - cx) + hx) : dx / ((cx + hx) - x2), with one division
+    // (the divisor is selected first; |dx| differs from dx only in the sign of a zero, and a
+    // zero e_x, e_y only occurs with lp = 0, where the sum is the same)
+    float wx = (dx < 0.0) ? (x2 - cx) + hx : (cx + hx) - x2;
+    float wy = (dy < 0.0) ? (y2 - cy) + hy : (cy + hy) - y2;
+    float ex = fabs(dx) / wx;
+    float ey = fabs(dy) / wy;
+    float m = (ex > ey) ? ex : ey;
+    return (1.0 - lam) * lp + lam * m;
+}
+
 float pptbf_dc(float x1, float y1, float x2, float y2, float cx, float cy, float hx, float hy,
                float pn, float lam)
 {
-    float dx = x1 - x2, dy = y1 - y2;
-    float lp = pptbf_pnorm(dx, dy, pn);
-    if (lam == 0.0)
-        return lp;             // (1 - 0)*lp + 0*max(e) = lp for finite e
-    float ex = (dx < 0.0) ? (-dx) / ((x2 - cx) + hx) : dx / ((cx + hx) - x2);
-    float ey = (dy < 0.0) ? (-dy) / ((y2 - cy) + hy) : dy / ((cy + hy) - y2);
-    float m = (ex > ey) ? ex : ey;
-    return (1.0 - lam) * lp + lam * m;
+    float lp;
+    return pptbf_dc_lp(x1, y1, x2, y2, cx, cy, hx, hy, pn, lam, lp);
 }
 
 #endif  // PPTBF_POINTPROCESS_H

@@ -18,6 +18,11 @@
 
 #include "pptbf_math.h"
 
+// Array index i clamped to [0, n - 1]. The identity on every index the shader forms; written
+// where the JIT cannot otherwise prove an index in range, so that it drops OSL's per-access
+// range check (a compare, a branch and an error call per access; docs/osl.md "Speed").
+#define PPTBF_IX(i, n) min(max((i), 0), (n) - 1)
+
 #define PPTBF_PI_F 3.14159274
 #define PPTBF_TWO_PI_F 6.28318548
 

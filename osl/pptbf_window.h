@@ -29,34 +29,73 @@ float pptbf_norm(float dx, float dy, float p, int fast)
     return n;
 }
 
+// pptbf_norm(dx, dy, p, 0) given lp = pptbf_pnorm(dx, dy, p) (the same expressions: p = 2,
+// 1 and other p <= 2 are the pure power norm, p = 3 the maximum, other p > 2 the blend).
+float pptbf_norm_lp(float dx, float dy, float p, float lp)
+{
+    if (p == 3.0) {
+        float ax = fabs(dx), ay = fabs(dy);
+        return (ax > ay) ? ax : ay;
+    }
+    float n = lp;
+    if (p > 2.0) {
+        float ax = fabs(dx), ay = fabs(dy);
+        float m = (ax > ay) ? ax : ay;
+        n = (p - 2.0) * m + (1.0 - (p - 2.0)) * n;
+    }
+    return n;
+}
+
 // nearest(z) == s0 (§5.4.2: argmin over all nc points of D_c(z, .; norm 2, lam), lowest index
-// on ties), with an early exit as soon as another point wins. cand[0..ncand-1] = the other
-// points sorted by cdist = |p_k - p_s0| (-1: no lower bound for this point, always tested).
-// Pruning (prune != 0, 0 <= lam <= 1): for a point strictly inside its own cell rectangle
-// the border distances in e_x, e_y are in (0, 2h], so e >= |z - p_k|_inf / (2 h_max) >=
-// |z - p_k| / (2 sqrt 2 H) and D_c(z, p_k) >= c2 |z - p_k| >= c2 (cdist_k - |z - p_s0|)
+// on ties), with an early exit as soon as another point wins. s0: point (ox, oy), cell
+// (ocx, ocy, ohx, ohy), index oid; the other points in the dense arrays c*[0..ncand-1]
+// (cid: their indices), tested from j1 (>= 0: the likeliest winner, see pptbf_celldist) on.
+// Pruning (prune != 0, 0 <= lam <= 1; candidates sorted by cdist = |p_k - p_s0|, -1: no
+// lower bound for this point, always tested): for a point strictly inside its own cell
+// rectangle the border distances in e_x, e_y are in (0, 2h], so e >= |z - p_k|_inf / (2 h_max)
+// >= |z - p_k| / (2 sqrt 2 H) and D_c(z, p_k) >= c2 |z - p_k| >= c2 (cdist_k - |z - p_s0|)
 // with c2 = (1 - lam) + lam / (2 sqrt 2 H) (H: largest half-size of the candidates; the
 // triangle inequality). Once cdist_k > d0 / c2 + |z - p_s0| (plus a relative margin of
 // 1e-5, far above float32 rounding) neither this nor any later candidate can win.
-int pptbf_is_nearest(float zx, float zy, int s0, int cand[36], float cdist[36], int ncand,
-                     float px[36], float py[36], float qcx[36], float qcy[36],
-                     float qhx[36], float qhy[36], float lam, int prune, float c2)
+// (Array indices are clamped, PPTBF_IX: see pptbf_rng.h.)
+int pptbf_is_nearest(float zx, float zy, float ox, float oy, float ocx, float ocy, float ohx,
+                     float ohy, int oid, int j1, float cpx[36], float cpy[36], float ccx[36],
+                     float ccy[36], float chx[36], float chy[36], int cid[36], float cdist[36],
+                     int ncand, float lam, int prune, float c2)
 {
     float d0 = 0.0;
     float lim = 0.0;
-    for (int r = -1; r < ncand; r++) {
-        int k = (r < 0) ? s0 : cand[r];
-        if (r >= 0 && prune && cdist[r] > lim)
-            return 1;
-        float dk = pptbf_dc(zx, zy, px[k], py[k], qcx[k], qcy[k], qhx[k], qhy[k], 2.0, lam);
-        if (r < 0) {
+    for (int it = 0; it < 38; it++) {
+        int j = it - 2;     // -2: s0, -1: j1, then the candidates in order
+        if (j >= ncand)
+            break;
+        float x2 = ox, y2 = oy, cx = ocx, cy = ocy, hx = ohx, hy = ohy;
+        int jj = PPTBF_IX((j == -1) ? j1 : j, 36);
+        if (j == -1 && j1 < 0)
+            continue;
+        if (j >= 0) {
+            if (prune && cdist[jj] > lim)
+                return 1;
+            if (j == j1)
+                continue;
+        }
+        if (j >= -1) {
+            x2 = cpx[jj];
+            y2 = cpy[jj];
+            cx = ccx[jj];
+            cy = ccy[jj];
+            hx = chx[jj];
+            hy = chy[jj];
+        }
+        float dk = pptbf_dc(zx, zy, x2, y2, cx, cy, hx, hy, 2.0, lam);
+        if (j == -2) {
             d0 = dk;
             if (prune) {
-                float rx = zx - px[s0], ry = zy - py[s0];
+                float rx = zx - ox, ry = zy - oy;
                 float rz = sqrt(rx * rx + ry * ry);
                 lim = ((d0 / c2 + rz) * 1.00001 + 1e-6) * 1.00001;
             }
-        } else if (dk < d0 || (dk == d0 && k < s0)) {
+        } else if (dk < d0 || (dk == d0 && cid[jj] < oid)) {
             return 0;
         }
     }
@@ -66,12 +105,110 @@ int pptbf_is_nearest(float zx, float zy, int s0, int cand[36], float cdist[36], 
 // rho(theta) (§5.4.2): distance from the point s0 to the border of its cell along
 // (ct, st) = (cos theta, sin theta), by a walk and a bisection. Written as one loop with a
 // single nearest() call (OSL inlines every call site).
-float pptbf_celldist(float ct, float st, int s0, int cand[36], float cdist[36], int ncand,
-                     float px[36], float py[36], float qcx[36], float qcy[36],
-                     float qhx[36], float qhy[36], float lam, int prune, float c2)
+// Ray bound (fast != 0; docs/osl.md "Culling"): with u = (z0 - o)/|z0 - o| the direction of
+// the walk and a test point z = o + t u + s u_perp, no candidate can beat s0 while
+// 0 <= t < Tlo and |s| <= Sb: such tests are answered without nearest(). Per candidate j,
+// Tlo_j = cnm[j] / (s0c - (cgx[j], cgy[j]).u + cdn[j]) (cellular(), below); Tlo is their
+// minimum (times 1 - 1e-4) and j1 the candidate that gives it (tested first). With sorted
+// candidates, no candidate after j can go below tra * cdist[j] - trb.
+float pptbf_celldist(float ct, float st, float ox, float oy, float ocx, float ocy, float ohx,
+                     float ohy, int oid, float cpx[36], float cpy[36], float ccx[36],
+                     float ccy[36], float chx[36], float chy[36], int cid[36], float cdist[36],
+                     int ncand, float lam, int prune, float c2, int fast, float Tcap, float Sb,
+                     float ulpC, float sg0, float sg1, float sgl, float sgr, float sgb,
+                     float sgt, float tra0, float tra1, float trb0, float trb1, float L0c,
+                     float cgx[36], float cgy[36], float cnm[36], float cdn[36], float clk[36])
 {
-    float ox = px[s0], oy = py[s0];
     float z0x = ox + 0.1 * ct, z0y = oy + 0.1 * st;
+    float Tlo = 0.0;
+    int j1 = -1;
+    float ux = 0.0, uy = 0.0;
+    if (fast) {
+        float wx = z0x - ox, wy = z0y - oy;
+        float wl = sqrt(wx * wx + wy * wy);
+        ux = wx / wl;
+        uy = wy / wl;
+        // slope of D_0 along u (lam > 0; sg1 = 0 for lam = 0): (1 - lam) + lam max(|u_x| / W_x,
+        // |u_y| / W_y), the widths on the side the walk goes to; plus its margin.
+        float sigma = 0.0;
+        if (sg1 != 0.0) {
+            float ex = fabs(ux) / ((ux < 0.0) ? sgl : sgr);
+            float ey = fabs(uy) / ((uy < 0.0) ? sgb : sgt);
+            sigma = sg0 + sg1 * ((ex > ey) ? ex : ey);
+        }
+        float s0c = sigma * 1.00002;
+        float tra = tra0 / (tra1 + sigma), trb = trb0 / (tra1 + sigma) + trb1;
+        float Tb = Tcap, T2 = Tcap;   // smallest and second smallest bound
+        for (int j = 0; j < 36; j++) {
+            if (j >= ncand)
+                break;
+            if (prune && tra * cdist[j] - trb >= T2) {
+                float tr = tra * cdist[j] - trb;     // this and every later candidate
+                if (tr < T2)
+                    T2 = tr;
+                break;
+            }
+            float nm = cnm[j];
+            if (!(nm > 0.0)) {
+                Tb = 0.0;
+                j1 = j;
+                break;
+            }
+            float den = (s0c - (cgx[j] * ux + cgy[j] * uy)) + cdn[j];
+            if (den > 0.0 && nm < T2 * den) {
+                float L = nm / den;
+                if (L < Tb) {
+                    T2 = Tb;
+                    Tb = L;
+                    j1 = j;
+                } else if (L < T2) {
+                    T2 = L;
+                }
+            }
+        }
+        // lam > 0: one Newton step for the candidate j1 of the smallest bound t1 = Tb. Its
+        // phi(t) = D_k(o + t u) - D_0 is convex, so phi(t) >= phi(t1) + g (t - t1) for t >= t1
+        // and any g below the right derivative at t1: with the margins on phi(t1) and g,
+        // phi stays positive up to t2 = t1 + phi_lo / (-g_lo).
+        if (sg1 != 0.0 && Tb > 0.0 && Tb < T2 && j1 >= 0) {
+            int jj = PPTBF_IX(j1, 36);
+            float lam1 = sg1, l1 = sg0;
+            float t1 = Tb;
+            float x2 = cpx[jj], y2 = cpy[jj];
+            float dx1 = t1 * ux - (x2 - ox), dy1 = t1 * uy - (y2 - oy);
+            float lp1 = sqrt(dx1 * dx1 + dy1 * dy1);
+            float wlx = (x2 - ccx[jj]) + chx[jj], wrx = (ccx[jj] + chx[jj]) - x2;
+            float wby = (y2 - ccy[jj]) + chy[jj], wty = (ccy[jj] + chy[jj]) - y2;
+            float ex1 = fabs(dx1) / ((dx1 < 0.0) ? wlx : wrx);
+            float ey1 = fabs(dy1) / ((dy1 < 0.0) ? wby : wty);
+            // right slope of the larger term (a zero difference: the smaller one-sided slope)
+            float sx = (dx1 < 0.0) ? -ux / wlx : ux / wrx;
+            if (dx1 == 0.0)
+                sx = -fabs(ux) / ((wlx < wrx) ? wlx : wrx);
+            float sy = (dy1 < 0.0) ? -uy / wby : uy / wty;
+            if (dy1 == 0.0)
+                sy = -fabs(uy) / ((wby < wty) ? wby : wty);
+            float e1 = ex1, se = sx;
+            if (ey1 > ex1) {
+                e1 = ey1;
+                se = sy;
+            }
+            float dk1 = l1 * lp1 + lam1 * e1;
+            float Lk = clk[jj], L0 = L0c;
+            float phi = (dk1 - sigma * t1)
+                - (((1e-5 * (dk1 + sigma * t1) + (Lk + L0) * (Sb + 4.0 * ulpC)) + 1e-6)
+                   + 4.0 * ulpC * (l1 + lam1 * fabs(se)));
+            float g = (l1 * ((ux * dx1 + uy * dy1) / lp1) + lam1 * se) - sigma;
+            g = g - 1e-5 * ((l1 + lam1 * fabs(se) + sigma) + (Lk + sigma));
+            if (phi > 0.0 && lp1 > 0.0) {
+                float t2 = Tcap;
+                if (g < 0.0)
+                    t2 = t1 + phi / (-g);
+                Tb = (t2 < T2) ? t2 : T2;
+            }
+        }
+        Tlo = Tb * 0.9999;
+    }
     float ds = 0.2;
     float zx = z0x, zy = z0y, vx = 0.0, vy = 0.0;
     float inx = 0.0, iny = 0.0, outx = 0.0, outy = 0.0;
@@ -104,8 +241,12 @@ float pptbf_celldist(float ct, float st, int s0, int cand[36], float cdist[36], 
             tx = (inx + outx) / 2.0;
             ty = (iny + outy) / 2.0;
         }
-        int inside = pptbf_is_nearest(tx, ty, s0, cand, cdist, ncand, px, py, qcx, qcy, qhx, qhy,
-                                      lam, prune, c2);
+        int inside = 1;
+        float tw = (tx - ox) * ux + (ty - oy) * uy;
+        float sw = (ty - oy) * ux - (tx - ox) * uy;
+        if (!(tw >= 0.0 && fabs(sw) <= 0.5 * Sb && tw + 4.0 * ulpC < Tlo))
+            inside = pptbf_is_nearest(tx, ty, ox, oy, ocx, ocy, ohx, ohy, oid, j1, cpx, cpy,
+                                      ccx, ccy, chx, chy, cid, cdist, ncand, lam, prune, c2);
         if (phase == 1) {
             count += 1;
             if (!inside || count == 100) {
@@ -149,20 +290,33 @@ float pptbf_len(float x, float y)
     return sqrt(x * x + y * y);
 }
 
-// §5.4 cellular window value cv0 of the nearest point s0 for the evaluation point q.
-float pptbf_cellular(float qx, float qy, int s0, float rho0, float arity, float lc, float lam,
+// §5.4 cellular window value cv0 of the nearest point s0 = ord[0] for the evaluation point q.
+float pptbf_cellular(float qx, float qy, float rho0, float arity, float lc, float lam,
                      int ord[36], int nc, float px[36], float py[36], float qcx[36],
                      float qcy[36], float qhx[36], float qhy[36])
 {
+    int s0 = PPTBF_IX(ord[0], 36);
     float ox = px[s0], oy = py[s0];
-    // Candidates of the nearest-point tests, sorted by distance to p_s0 (for the pruning of
-    // pptbf_is_nearest; the order of the tests does not change their result).
-    int cand[36];
-    float cdist[36];
-    int ncand = 0;
+    float dx = qx - ox, dy = qy - oy;
+    float rE = sqrt(dx * dx + dy * dy);
+    if (rE < 0.0001)
+        return 1.0;
+    float ocx = qcx[s0], ocy = qcy[s0], ohx = qhx[s0], ohy = qhy[s0];
+    // The other points (candidates of the nearest-point tests) in dense arrays; for more than
+    // 12 points sorted by cdist = |p_k - p_s0| (for the pruning of pptbf_is_nearest; the
+    // order of the tests does not change their result).
+    int ncand = nc - 1;
+    int sorted = (nc > 12);
+    float cpx[36], cpy[36], ccx[36], ccy[36], chx[36], chy[36], cdist[36];
+    int cid[36];
     float H = 0.0;
-    for (int r = 1; r < nc; r++) {
-        int k = ord[r];
+    int allin = 1;       // lam != 0: every candidate strictly inside its own cell
+    float key[36];
+    int perm[36];
+    for (int r = 1; r < 36; r++) {
+        if (r >= nc)
+            break;
+        int k = PPTBF_IX(ord[r], 36);
         float ex = px[k] - ox, ey = py[k] - oy;
         float dk = sqrt(ex * ex + ey * ey);
         if (lam != 0.0) {
@@ -172,28 +326,142 @@ float pptbf_cellular(float qx, float qy, int s0, float rho0, float arity, float 
                 if (hm > H)
                     H = hm;
             } else {
-                dk = -1.0;     // not strictly inside its own cell: no bound, always tested
+                allin = 0;
+                if (sorted)
+                    dk = -1.0;     // no bound for this point: always tested
             }
         }
-        int pos = ncand;
-        while (pos > 0 && cdist[pos - 1] > dk) {
-            cand[pos] = cand[pos - 1];
-            cdist[pos] = cdist[pos - 1];
-            pos -= 1;
+        int pos = r - 1;
+        if (sorted) {
+            while (pos > 0 && key[PPTBF_IX(pos - 1, 36)] > dk) {
+                int pm = PPTBF_IX(pos - 1, 36), pp = PPTBF_IX(pos, 36);
+                key[pp] = key[pm];
+                perm[pp] = perm[pm];
+                pos -= 1;
+            }
         }
-        cand[pos] = k;
-        cdist[pos] = dk;
-        ncand += 1;
+        pos = PPTBF_IX(pos, 36);
+        key[pos] = dk;
+        perm[pos] = k;
+    }
+    for (int j = 0; j < 36; j++) {
+        if (j >= ncand)
+            break;
+        int k = PPTBF_IX(perm[j], 36);
+        cpx[j] = px[k];
+        cpy[j] = py[k];
+        ccx[j] = qcx[k];
+        ccy[j] = qcy[k];
+        chx[j] = qhx[k];
+        chy[j] = qhy[k];
+        cid[j] = k;
+        cdist[j] = key[j];
     }
     // (the bound costs a sqrt per test: only worth it for the larger point sets)
-    int prune = (nc > 12) && ((lam == 0.0) || (lam > 0.0 && lam <= 1.0 && H > 0.0));
+    int prune = sorted && ((lam == 0.0) || (lam > 0.0 && lam <= 1.0 && H > 0.0));
     float c2 = 1.0;
     if (lam != 0.0 && prune)
         c2 = (1.0 - lam) + lam / (2.82842712 * H);
-    float dx = qx - ox, dy = qy - oy;
-    float rE = sqrt(dx * dx + dy * dy);
-    if (rE < 0.0001)
-        return 1.0;
+
+    // Ray bounds of the walks (docs/osl.md "Culling"). Test points z = o + t u + s u_perp
+    // (u the walk direction, 0 <= t <= Tcap, |s| <= Sb), a = p_k - o, M above every float32
+    // error of the two distances (relative 1e-5, input rounding 4 ulp(C)).
+    //  lam = 0: D_k^2 - D_0^2 = |a|^2 - 2 w.a >= |a|^2 - 2 t u.a - 2 Sb |a|, and D_k >= D_0 + M
+    //   holds when t (2 u.a + 2 M) <= |a|^2 - 2 Sb |a| - 2 M Sb - M^2.
+    //  0 < lam <= 1, s0 and the candidate strictly inside their cells: D_k is convex along the
+    //   ray, D_0 = sigma t on it (sigma from the widths of s0's cell on the side u points
+    //   to); D_k(o + t u) >= D_k(o) + t g.u (g.u <= the right derivative at 0), both are
+    //   Lipschitz with L = (1 - lam) + lam / W_min, so D_k(z) - D_0(z) >= D_k(o) -
+    //   t (sigma - g.u) - (L_k + L_0) |s|, positive beyond the margins while
+    //   t < (D_k(o) (1 - 2e-5) - (L_k + L_0)(Sb + 4 ulp C) - 1e-6) /
+    //         (sigma (1 + 2e-5) - g.u + 1e-5 (|g_x| + |g_y| + L_k)).
+    float Tcap = 4.0;
+    float ulpC = (((fabs(ox) > fabs(oy)) ? fabs(ox) : fabs(oy)) + Tcap + 2.0) * 1.1920929e-7;
+    float Sb = 16.0 * ulpC;
+    float cgx[36], cgy[36], cnm[36], cdn[36], clk[36];
+    float L0 = 0.0;
+    float sg0 = 0.0, sg1 = 0.0;
+    float sgl = ((ox - ocx) + ohx), sgr = ((ocx + ohx) - ox);
+    float sgb = ((oy - ocy) + ohy), sgt = ((ocy + ohy) - oy);
+    float tra0 = 0.0, tra1 = 1.0, trb0 = 0.0, trb1 = 0.0;
+    int fast = 0;
+    if (lam == 0.0) {
+        fast = 1;
+        // generic bound (sorted): D_k >= cdist - |w| > |w| + M while
+        // t < (cdist (1 - 1e-5) - 2e-5 Tcap - 4 ulpC) / 2 - Sb
+        tra0 = 0.5 * (1.0 - 1e-5);
+        trb1 = (1e-5 * Tcap + 2.0 * ulpC) + Sb;
+        for (int j = 0; j < 36; j++) {
+            if (j >= ncand)
+                break;
+            float ax = cpx[j] - ox, ay = cpy[j] - oy;
+            float cd = cdist[j];
+            float M = 1e-5 * (cd + 2.0 * Tcap) + 4.0 * ulpC;
+            cgx[j] = -2.0 * ax;
+            cgy[j] = -2.0 * ay;
+            cdn[j] = 2.0 * M;
+            cnm[j] = (ax * ax + ay * ay) - 2.0 * Sb * cd - (2.0 * M * Sb + M * M);
+        }
+    } else if (lam > 0.0 && lam <= 1.0 && allin && sgl > 0.0 && sgr > 0.0 && sgb > 0.0
+               && sgt > 0.0) {
+        fast = 1;
+        float l1 = 1.0 - lam;
+        float w0 = sgl;
+        if (sgr < w0) w0 = sgr;
+        if (sgb < w0) w0 = sgb;
+        if (sgt < w0) w0 = sgt;
+        L0 = l1 + lam / w0;
+        float wmin = 1e30;
+        for (int j = 0; j < 36; j++) {
+            if (j >= ncand)
+                break;
+            float x2 = cpx[j], y2 = cpy[j];
+            float wl = (x2 - ccx[j]) + chx[j], wr = (ccx[j] + chx[j]) - x2;
+            float wb = (y2 - ccy[j]) + chy[j], wt = (ccy[j] + chy[j]) - y2;
+            float wm = wl;
+            if (wr < wm) wm = wr;
+            if (wb < wm) wm = wb;
+            if (wt < wm) wm = wt;
+            if (wm < wmin) wmin = wm;
+            float Lk = l1 + lam / wm;
+            float ax = x2 - ox, ay = y2 - oy;
+            float la = sqrt(ax * ax + ay * ay);
+            // e_x(t) = |t u_x - a_x| / (width on its side): value |a_x| / wsx at t = 0, slope
+            // sx u_x (a_x > 0: -1 / wl, else 1 / wr; lower than the right derivative for
+            // a_x = 0). Either term alone is a convex minorant of max(e_x, e_y): take the
+            // larger at t = 0 (reciprocals: 1 ulp, inside the margins).
+            float wsx = (ax > 0.0) ? wl : wr, wsy = (ay > 0.0) ? wb : wt;
+            float rsx = 1.0 / wsx, rsy = 1.0 / wsy, rla = 1.0 / la;
+            float ex0 = fabs(ax) * rsx, ey0 = fabs(ay) * rsy;
+            float gx = l1 * ((-ax) * rla), gy = l1 * ((-ay) * rla);
+            float e0 = ex0;
+            if (ex0 >= ey0) {
+                gx = gx + lam * ((ax > 0.0) ? -rsx : rsx);
+            } else {
+                e0 = ey0;
+                gy = gy + lam * ((ay > 0.0) ? -rsy : rsy);
+            }
+            float dko = l1 * la + lam * e0;
+            cgx[j] = gx;
+            cgy[j] = gy;
+            cdn[j] = 1e-5 * ((fabs(gx) + fabs(gy)) + Lk);
+            cnm[j] = (dko * (1.0 - 2e-5) - (Lk + L0) * (Sb + 4.0 * ulpC)) - 1e-6;
+            clk[j] = Lk;
+            if (!(la > 0.0 && wm > 0.0))
+                cnm[j] = 0.0;
+        }
+        sg0 = l1;
+        sg1 = lam;
+        // generic bound (sorted; needs c2 from all candidates strictly inside): D_k >=
+        // c2 (cdist - t - Sb) and D_0 <= sigma t + L0 Sb, with the float errors:
+        // t < (c2 cdist (1 - 1e-5) - c2 Sb - L0 Sb (1 + 1e-5) - 2 (Lmax + L0) ulpC) /
+        //     ((c2 + sigma) (1 + 1e-5)), i.e. tra * cdist - trb.
+        float Lmax = l1 + lam / wmin;
+        tra0 = (c2 * (1.0 - 1e-5)) / 1.00001;
+        tra1 = c2;
+        trb0 = ((c2 * Sb + L0 * Sb * 1.00001) + 2.0 * (Lmax + L0) * ulpC) / 1.00001;
+    }
+
     float ux = dx / rE, uy = dy / rE;
     float aq = pptbf_acos(pptbf_clamp11(ux));
     if (uy < 0.0)
@@ -248,8 +516,10 @@ float pptbf_cellular(float qx, float qy, int s0, float rho0, float arity, float 
         sincos(th, st, ct);   // built-in (see pptbf_math.h)
         cw[w] = ct;
         sw[w] = st;
-        rh[w] = pptbf_celldist(ct, st, s0, cand, cdist, ncand, px, py, qcx, qcy, qhx, qhy, lam,
-                               prune, c2);
+        rh[w] = pptbf_celldist(ct, st, ox, oy, ocx, ocy, ohx, ohy, s0, cpx, cpy, ccx, ccy, chx,
+                               chy, cid, cdist, ncand, lam, prune, c2, fast, Tcap, Sb, ulpC, sg0,
+                               sg1, sgl, sgr, sgb, sgt, tra0, tra1, trb0, trb1, L0, cgx, cgy,
+                               cnm, cdn, clk);
         if (w == 0) {
             Sx = ox + rh[0] * ct;
             Sy = oy + rh[0] * st;
