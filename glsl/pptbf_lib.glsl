@@ -1100,8 +1100,108 @@ float pptbf_cellular(vec2 q, vec2 p, int s0, float rE, float rho0, PptbfPoints S
       int count = 0;
       int phase = 0; /* 0: walk, 1: bisection */
       int nbis = 0;
+
+      /* Ray bound (larp = 0, mode 1; docs/osl.md "Culling"): test points zt = p + t u + s u_perp,
+       * u the walk direction, a_k = p_k - p. D_k^2 - D_0^2 = |a|^2 - 2 (zt - p).a, so D_k >= D_0 + M
+       * while t (u.a + M) <= (|a|^2 - 2 S |a| - 2 M S - M^2) / 2 = h_k, |s| <= S, with
+       * M = 1e-5 (|a| + 8) + 4 ulp(C) above the float32 error of both distances (t <= 4). A test
+       * with 0 <= t, t + 4 ulp(C) < min_k L_k (1 - 1e-4), |s| <= S / 2 is "inside" without a scan;
+       * otherwise "outside" when the point kb of the smallest bound is nearer than s0 by 1e-5 on
+       * the squared distances (then it wins the scan); else the scan below. The walk and
+       * bisection advance in an inner loop through the tests so answered, so the 36-wide scan runs
+       * only for the undecided tests (llvmpipe saves work only by fewer loop iterations). */
+      vec2 uu = -w / dw;
+      float ulpC = (max(abs(p.x), abs(p.y)) + 6.0) * 1.1920929e-7;
+      float Sb = 16.0 * ulpC;
+      float Lb = 4.0;
+      int kb = -1;
+      int nbd = (G.mode == 1) ? G.n : 0;
+      for (int k = 0; k < nbd; k++) {
+        vec2 a = G.p[k] - pl;
+        float la = abs(a.x) + abs(a.y); /* >= |a| */
+        float Mk = 1e-5 * (la + 8.0) + 4.0 * ulpC;
+        float hk = 0.5 * ((((a.x * a.x + a.y * a.y) - 2.0 * Sb * la) - 2.0 * Mk * Sb) - Mk * Mk);
+        float den = (uu.x * a.x + uu.y * a.y) + Mk;
+        float Lk = 4.0;
+        if (!(hk > 0.0)) {
+          Lk = 0.0;
+        }
+        else if (den > 0.0 && hk < 4.0 * den) {
+          Lk = hk / den;
+        }
+        if (k != s0 && Lk < Lb) {
+          Lb = Lk;
+          kb = k;
+        }
+      }
+      if (G.mode != 1) {
+        Lb = 0.0;
+        kb = -1;
+      }
+      Lb = Lb * 0.9999;
+      vec2 pkb = G.p[max(kb, 0)];
+      int pend = -1; /* the scan's answer for the next test: 1 inside, 0 outside, -1 none */
+      bool wdone = false;
       for (int guard = 0; guard < 1024; guard++) {
-        PPTBF_EXACT vec2 zt = (phase == 0) ? z + v : zm;
+        PPTBF_EXACT vec2 zt;
+        for (int c = 0; c < 1024; c++) {
+          zt = (phase == 0) ? z + v : zm;
+          vec2 wt = zt - pl;
+          float tw = wt.x * uu.x + wt.y * uu.y;
+          float sw = wt.y * uu.x - wt.x * uu.y;
+          int res = pend;
+          pend = -1;
+          if (tw >= 0.0 && abs(sw) <= 0.5 * Sb && tw + 4.0 * ulpC < Lb) {
+            res = 1;
+          }
+          else if (kb >= 0 && res < 0) {
+            /* kb beats s0 in the scan (pow(x, 0.5) is within 5e-7 of sqrt, the squares within
+             * 4 ulp: a margin of 1e-5 on the squares) */
+            vec2 ek = zt - pkb;
+            if (ek.x * ek.x + ek.y * ek.y < (wt.x * wt.x + wt.y * wt.y) * 0.99999) {
+              res = 0;
+            }
+          }
+          if (res < 0) {
+            break;
+          }
+          bool inside = (res == 1);
+          if (phase == 0) {
+            z = zt;
+            count++;
+            if (!inside || count == 100) {
+              dss = dss / 2.0;
+              if (count == 100 && dss >= 0.01) {
+                z = z0; /* retry with half the step */
+                v = -(w * (dss / dw));
+                count = 0;
+              }
+              else {
+                phase = 1;
+                zin = z - v;
+                zout = z;
+                zm = (zin + zout) / 2.0;
+              }
+            }
+          }
+          else {
+            if (inside) {
+              zin = zm;
+            }
+            else {
+              zout = zm;
+            }
+            zm = (zin + zout) / 2.0;
+            nbis++;
+            if (nbis == 5) {
+              wdone = true;
+              break;
+            }
+          }
+        }
+        if (wdone) {
+          break;
+        }
 
         /* nz = nearest(zt) (cclosest) */
         int nz = 0;
@@ -1214,37 +1314,7 @@ float pptbf_cellular(vec2 q, vec2 p, int s0, float rE, float rho0, PptbfPoints S
           }
         }
 
-        if (phase == 0) {
-          z = zt;
-          count++;
-          if (nz != s0 || count == 100) {
-            dss = dss / 2.0;
-            if (count == 100 && dss >= 0.01) {
-              z = z0; /* retry with half the step */
-              v = -(w * (dss / dw));
-              count = 0;
-            }
-            else {
-              phase = 1;
-              zin = z - v;
-              zout = z;
-              zm = (zin + zout) / 2.0;
-            }
-          }
-        }
-        else {
-          if (nz == s0) {
-            zin = zm;
-          }
-          else {
-            zout = zm;
-          }
-          zm = (zin + zout) / 2.0;
-          nbis++;
-          if (nbis == 5) {
-            break;
-          }
-        }
+        pend = (nz == s0) ? 1 : 0; /* applied by the next pass of the inner loop (same zt) */
       }
       PPTBF_EXACT vec2 e = p - zm;
       rho = sqrt(e.x * e.x + e.y * e.y);
