@@ -10,7 +10,8 @@ Mesa llvmpipe.
 (b) the UI refresh path (simulated: the test drives the timer): a parameter change
     updates the preview by GPU bands -- its pixels change and equal the numpy image of the
     new parameters; an EEVEE render then shows it (= numpy at the render's pixel centres);
-    with the preference "CPU (numpy)" the worker thread renders it instead.
+    with the preference "CPU (numpy)" the worker thread renders it instead, and after a
+    shader the driver rejects (a real compile error) the CPU reference takes over.
 The refresh latency is printed (it is a measurement, not asserted: bench/bench_preview.py).
 """
 
@@ -236,6 +237,15 @@ res["eevee"] = dict(
     random_ok=float(np.mean(np.abs(px[..., 1] - ref_rnd) <= tol(ref_rnd))),
     mask_equal=float(np.mean((px[..., 2] > 0.5) == (ref_mask > 0.5))),
     mask_white=float(np.mean(px[..., 2] > 0.5)), ref_white=float(np.mean(ref_mask > 0.5)))
+# a shader the driver rejects (a real compile error): GPUUnavailable, then numpy from there on
+try:
+    gg.shader({{"PPTBF_SPEC_TILING": "("}})
+    res["bad_shader"] = "compiled"
+except gg.GPUUnavailable as ex:
+    res["bad_shader"] = "unavailable"
+res["available_after_failure"] = gg.available()
+pv.simulate_ui(True)
+res["after_failure"] = change({files[13]!r})
 print("RESULT " + json.dumps(res))
 """
     r = _result(_run(code, tmp_path, repo_root))
@@ -250,6 +260,10 @@ print("RESULT " + json.dumps(res))
     row = r["numpy"]
     assert row["renders"].get("numpy", 0) == 2 and row["renders"].get("glsl", 0) == 0, row
     assert row["changed"] > 0.5 and row["within"] == 1.0 and row["random"] == 1.0, row
+    assert r["bad_shader"] == "unavailable" and r["available_after_failure"] is False, r
+    row = r["after_failure"]      # never pink, never black: the CPU reference takes over
+    assert row["renders"].get("numpy", 0) == 2 and row["renders"].get("glsl", 0) == 0, row
+    assert row["changed"] > 0.5 and row["within"] == 1.0, row
     e = r["eevee"]
     assert e["raw_ok"] >= 0.999 and e["random_ok"] >= 0.999, e
     assert e["mask_equal"] >= 0.995, e

@@ -45,7 +45,7 @@ INIT_SCENE = ".PPTBF GPU init"   # the empty scene of ensure_context (render han
 LOCAL = BLENDER_LOCAL_SIZE[0]   # local group size (8 x 8 invocations)
 BAND_PIXELS = 64 * 1024         # pixels per dispatch: ~20-200 ms on a 2-core llvmpipe
 
-_state = {"ok": None, "shaders": {}, "tables": {}, "rate": None}
+_state = {"ok": None, "shaders": {}, "tables": {}, "rate": None, "broken": None}
 
 
 class GPUUnavailable(RuntimeError):
@@ -61,6 +61,8 @@ def available() -> bool:
     """Whether the ``gpu`` module can run shaders now (main thread, GPU context)."""
     if threading.current_thread() is not threading.main_thread():
         return False
+    if _state["broken"]:
+        return False     # a shader failed to compile here: callers use numpy instead
     if _state["ok"]:
         return True
     try:
@@ -137,7 +139,15 @@ def shader(defines: dict):
                 getattr(info, kind)(*args)
         info.local_group_size(*BLENDER_LOCAL_SIZE)
         info.compute_source(_source(defines))
-        sh = gpu.shader.create_from_info(info)
+        try:
+            sh = gpu.shader.create_from_info(info)
+        except Exception as ex:
+            # A driver that rejects the shader: say it once, then never try again this
+            # session (available() turns False, the preview falls back to numpy).
+            _state["broken"] = f"{type(ex).__name__}: {ex}"
+            print(f"PPTBF: the GLSL shader does not compile on this GPU ({_state['broken']}); "
+                  f"previews use the CPU reference")
+            raise GPUUnavailable(_state["broken"]) from ex
         _state["shaders"][key] = sh
     return sh
 
@@ -274,6 +284,7 @@ def render(params, size, domain="uv", tables=None, shift=(10.0, 10.0), offset=0.
 
 
 def release() -> None:
-    """Drop the shaders and table textures (unregister)."""
+    """Drop the shaders and table textures (unregister); forget a compile failure."""
     _state["shaders"].clear()
     _state["tables"].clear()
+    _state["broken"] = None
