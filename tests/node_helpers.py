@@ -162,6 +162,50 @@ class BakeScene:
         return buf.reshape(n, n, 4)
 
 
+def eevee_scene(size, scene=None):
+    """A plane (UV 0..1) whose Emission shows (PPTBF, Random, Mask) of one new PPTBF node,
+    an orthographic camera framing it, EEVEE with 1 sample, no filter, Raw view, and no
+    anisotropic filtering (llvmpipe's blurs even a 1:1 texture lookup; a user preference,
+    not the node's). Returns (scene, node)."""
+    scene = scene or bpy.context.scene
+    bpy.context.preferences.system.anisotropic_filter = "FILTER_0"
+    me = plane()
+    ob = bpy.data.objects.new("plane", me)
+    scene.collection.objects.link(ob)
+    mat = bpy.data.materials.new("m")
+    if mat.node_tree is None:   # Blender < 5.0
+        mat.use_nodes = True
+    me.materials.append(mat)
+    tree = mat.node_tree
+    for n in list(tree.nodes):
+        tree.nodes.remove(n)
+    out = tree.nodes.new("ShaderNodeOutputMaterial")
+    emit = tree.nodes.new("ShaderNodeEmission")
+    comb = tree.nodes.new("ShaderNodeCombineXYZ")
+    node = tree.nodes.new(NODE)
+    for c, name in enumerate(("PPTBF", "Random", "Mask")):
+        tree.links.new(node.outputs[name], comb.inputs[c])
+    tree.links.new(comb.outputs[0], emit.inputs["Color"])
+    tree.links.new(emit.outputs[0], out.inputs["Surface"])
+    cam = bpy.data.cameras.new("cam")
+    cam.type = "ORTHO"
+    cam.ortho_scale = 2.0
+    co = bpy.data.objects.new("cam", cam)
+    co.location = (0, 0, 5)
+    scene.collection.objects.link(co)
+    scene.camera = co
+    r = scene.render
+    engines = [e.identifier for e in r.bl_rna.properties["engine"].enum_items]
+    r.engine = "BLENDER_EEVEE" if "BLENDER_EEVEE" in engines else "BLENDER_EEVEE_NEXT"
+    r.resolution_x = r.resolution_y = int(size)
+    r.resolution_percentage = 100
+    r.filter_size = 0.0
+    scene.eevee.taa_render_samples = 1
+    scene.view_settings.view_transform = "Raw"
+    scene.view_settings.look = "None"
+    return scene, node
+
+
 def image_pixels(img):
     w, h = img.size
     buf = np.empty(w * h * 4, dtype=np.float32)

@@ -29,43 +29,6 @@ pytestmark = [pytest.mark.blender, pytest.mark.slow]
 TESTS_DIR = Path(__file__).resolve().parent
 N_FILES = 24
 
-# Scene with a plane (UV 0..1) whose Emission shows (PPTBF, Random, Mask) of one node, an
-# orthographic camera framing it, EEVEE with 1 sample and no filter (as tests/test_node.py).
-_SCENE = """
-scene = bpy.context.scene
-me = H.plane()
-ob = bpy.data.objects.new("plane", me)
-scene.collection.objects.link(ob)
-mat = bpy.data.materials.new("m")
-if mat.node_tree is None:   # Blender < 5.0
-    mat.use_nodes = True
-me.materials.append(mat)
-tree = mat.node_tree
-for n in list(tree.nodes):
-    tree.nodes.remove(n)
-out = tree.nodes.new("ShaderNodeOutputMaterial")
-emit = tree.nodes.new("ShaderNodeEmission")
-comb = tree.nodes.new("ShaderNodeCombineXYZ")
-node = tree.nodes.new(H.NODE)
-for c, name in enumerate(("PPTBF", "Random", "Mask")):
-    tree.links.new(node.outputs[name], comb.inputs[c])
-tree.links.new(comb.outputs[0], emit.inputs["Color"])
-tree.links.new(emit.outputs[0], out.inputs["Surface"])
-cam = bpy.data.cameras.new("cam"); cam.type = "ORTHO"; cam.ortho_scale = 2.0
-co = bpy.data.objects.new("cam", cam); co.location = (0, 0, 5)
-scene.collection.objects.link(co); scene.camera = co
-r = scene.render
-engines = [e.identifier for e in r.bl_rna.properties["engine"].enum_items]
-r.engine = "BLENDER_EEVEE" if "BLENDER_EEVEE" in engines else "BLENDER_EEVEE_NEXT"
-r.resolution_percentage = 100
-r.filter_size = 0.0
-scene.eevee.taa_render_samples = 1
-scene.view_settings.view_transform = "Raw"
-scene.view_settings.look = "None"
-bpy.context.preferences.system.anisotropic_filter = "FILTER_0"
-"""
-
-
 def _param_files(shared_dir: Path, n: int):
     files = sorted((shared_dir / "reference" / "params").rglob("*.txt"))
     assert len(files) >= n, f"only {len(files)} parameter files in {shared_dir}"
@@ -98,7 +61,8 @@ H.enable(REPO, preview_resolution=256)
 gg = H.sub("addon.blender.gpu_glsl"); pv = H.sub("addon.blender.preview")
 ev = H.sub("addon.core.evaluator"); pio = H.sub("addon.core.params_io")
 thr = H.sub("addon.core.threshold"); tabs = H.sub("addon.core.tables")
-{_SCENE}
+scene, node = H.eevee_scene(8)
+r = scene.render
 res = dict(before=gg.available(), uses_gpu_before=pv.uses_gpu())
 H.set_params(node, pio.read_paper({files[0]!r}))
 pv.flush(full=True)
@@ -106,7 +70,6 @@ img = node.node_tree.nodes["Preview"].image
 ref, ref_r = pv.numpy_preview(pv.node_params(node), img.size[0])
 px = H.image_pixels(img)
 res["preview_before_is_numpy"] = bool(np.array_equal(px[..., 0], ref) and np.array_equal(px[..., 1], ref_r))
-r.resolution_x = r.resolution_y = 8
 t0 = time.perf_counter()
 bpy.ops.render.render(write_still=False)        # initialises the GPU (background mode)
 res["eevee_init_s"] = round(time.perf_counter() - t0, 1)
@@ -175,8 +138,8 @@ H.enable(REPO, preview_resolution=256)
 gg = H.sub("addon.blender.gpu_glsl"); pv = H.sub("addon.blender.preview")
 pio = H.sub("addon.core.params_io"); eq = H.sub("addon.core.equalize")
 prefs = bpy.context.preferences.addons[H.MODULE].preferences
-{_SCENE}
-r.resolution_x = r.resolution_y = SIZE
+scene, node = H.eevee_scene(SIZE)
+r = scene.render
 H.set_params(node, pio.read_paper({files[2]!r}))
 bpy.ops.render.render(write_still=False)        # the first render initialises the GPU
 assert gg.available()

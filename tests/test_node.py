@@ -457,44 +457,12 @@ def test_eevee_renders_preview(repo_root, shared_dir, tmp_path):
     code = f"""
 SIZE = 128
 H.enable(REPO, preview_resolution=256)
-# llvmpipe's anisotropic filtering blurs a 1:1 texture lookup; off, EEVEE samples the
-# texels exactly (the setting is a user preference, not the node's)
-bpy.context.preferences.system.anisotropic_filter = "FILTER_0"
 pio = H.sub("addon.core.params_io"); eq = H.sub("addon.core.equalize")
 pv = H.sub("addon.blender.preview")
-scene = bpy.context.scene
-me = H.plane()
-ob = bpy.data.objects.new("plane", me)
-scene.collection.objects.link(ob)
-mat = bpy.data.materials.new("m")
-if mat.node_tree is None:   # Blender < 5.0
-    mat.use_nodes = True
-me.materials.append(mat)
-tree = mat.node_tree
-for n in list(tree.nodes):
-    tree.nodes.remove(n)
-out = tree.nodes.new("ShaderNodeOutputMaterial")
-emit = tree.nodes.new("ShaderNodeEmission")
-comb = tree.nodes.new("ShaderNodeCombineXYZ")
-node = tree.nodes.new(H.NODE)
+scene, node = H.eevee_scene(SIZE)
+r = scene.render
 params = pio.read_paper({param_file!r})
 H.set_params(node, params)
-for c, name in enumerate(("PPTBF", "Random", "Mask")):
-    tree.links.new(node.outputs[name], comb.inputs[c])
-tree.links.new(comb.outputs[0], emit.inputs["Color"])
-tree.links.new(emit.outputs[0], out.inputs["Surface"])
-cam = bpy.data.cameras.new("cam"); cam.type = "ORTHO"; cam.ortho_scale = 2.0
-co = bpy.data.objects.new("cam", cam); co.location = (0, 0, 5)
-scene.collection.objects.link(co); scene.camera = co
-r = scene.render
-engines = [e.identifier for e in r.bl_rna.properties["engine"].enum_items]
-r.engine = "BLENDER_EEVEE" if "BLENDER_EEVEE" in engines else "BLENDER_EEVEE_NEXT"
-r.resolution_x = r.resolution_y = SIZE
-r.resolution_percentage = 100
-r.filter_size = 0.0
-scene.eevee.taa_render_samples = 1
-scene.view_settings.view_transform = "Raw"
-scene.view_settings.look = "None"
 t0 = time.perf_counter()
 bpy.ops.render.render(write_still=False)     # render_pre brings the preview to 256 x 256
 seconds = time.perf_counter() - t0
