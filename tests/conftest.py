@@ -55,6 +55,14 @@ def oracle_index(oracle_dir: Path) -> dict:
         return json.load(f)
 
 
+def param_files(shared_dir: Path, n: int) -> list:
+    """``n`` of the shared parameter files, spread evenly over the sorted list (paths as str)."""
+    files = sorted((Path(shared_dir) / "reference" / "params").rglob("*.txt"))
+    assert len(files) >= n, f"only {len(files)} parameter files in {shared_dir}"
+    step = max(1, len(files) // n)
+    return [str(f) for f in files[::step][:n]]
+
+
 def run_python(
     code: str,
     *,

@@ -133,6 +133,21 @@ class BakeScene:
         self.tex.image = self.image
         tree.nodes.active = self.tex
 
+    @classmethod
+    def reopened(cls, size):
+        """The BakeScene of a .blend saved with one (the current file, after open_mainfile)."""
+        self = cls.__new__(cls)
+        self.size = int(size)
+        self.scene = bpy.context.scene
+        self.object = bpy.data.objects["PPTBF test plane"]
+        self.mesh = self.object.data
+        self.material = bpy.data.materials["PPTBF test material"]
+        self.tree = self.material.node_tree
+        self.comb = next(n for n in self.tree.nodes if n.bl_idname == "ShaderNodeCombineXYZ")
+        self.tex = next(n for n in self.tree.nodes if n.bl_idname == "ShaderNodeTexImage")
+        self.image = self.tex.image
+        return self
+
     def add_node(self):
         return self.tree.nodes.new(NODE)
 

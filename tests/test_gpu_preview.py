@@ -22,19 +22,12 @@ from pathlib import Path
 
 import pytest
 
-from conftest import result_json as _result, run_python
+from conftest import param_files, result_json as _result, run_python
 
 pytestmark = [pytest.mark.blender, pytest.mark.slow]
 
 TESTS_DIR = Path(__file__).resolve().parent
 N_FILES = 24
-
-def _param_files(shared_dir: Path, n: int):
-    files = sorted((shared_dir / "reference" / "params").rglob("*.txt"))
-    assert len(files) >= n, f"only {len(files)} parameter files in {shared_dir}"
-    step = max(1, len(files) // n)
-    return [str(f) for f in files[::step][:n]]
-
 
 def _run(code: str, tmp_path: Path, repo_root: Path, timeout=1500):
     prelude = f"""
@@ -51,7 +44,7 @@ REPO = {str(repo_root)!r}
 
 
 def test_gpu_module_matches_numpy_and_oracle(repo_root, shared_dir, tmp_path, oracle_index):
-    files = _param_files(shared_dir, N_FILES)
+    files = param_files(shared_dir, N_FILES)
     entries = [e for e in oracle_index["files"] if e.get("has_npz")][::36][:3]
     ref = shared_dir / "reference"
     oracle = [(str(ref / "params" / e["category"] / (e["name"] + ".txt")),
@@ -131,7 +124,7 @@ print("RESULT " + json.dumps(res))
 
 
 def test_preview_refreshes_on_the_gpu(repo_root, shared_dir, tmp_path):
-    files = _param_files(shared_dir, N_FILES)
+    files = param_files(shared_dir, N_FILES)
     code = f"""
 SIZE = 128
 H.enable(REPO, preview_resolution=256)

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import result_json as _result, run_python
+from conftest import param_files, result_json as _result, run_python
 
 pytestmark = pytest.mark.blender
 
@@ -30,10 +30,7 @@ N_FILES = 20
 
 
 def _param_files(shared_dir: Path):
-    files = sorted((shared_dir / "reference" / "params").rglob("*.txt"))
-    assert len(files) >= N_FILES, f"only {len(files)} parameter files in {shared_dir}"
-    step = max(1, len(files) // N_FILES)
-    return [str(f) for f in files[::step][:N_FILES]]
+    return param_files(shared_dir, N_FILES)
 
 
 def _run(code: str, tmp_path: Path, repo_root: Path, timeout=900):
@@ -196,17 +193,7 @@ texts = [(t.name, t.filepath, t.is_in_memory) for t in bpy.data.texts]
 images = [(i.name, i.filepath, i.packed_file is not None) for i in bpy.data.images]
 under_repo = [p for p in paths + [t[1] for t in texts] + [i[1] for i in images]
               if p and os.path.realpath(bpy.path.abspath(p)).startswith(repo)]
-class Reuse(H.BakeScene):
-    def __init__(self):
-        self.size = 64
-        self.scene = bpy.context.scene
-        self.object = bpy.data.objects["PPTBF test plane"]
-        self.material = bpy.data.materials["PPTBF test material"]
-        self.tree = self.material.node_tree
-        self.comb = next(n for n in self.tree.nodes if n.bl_idname == "ShaderNodeCombineXYZ")
-        self.tex = next(n for n in self.tree.nodes if n.bl_idname == "ShaderNodeTexImage")
-        self.image = self.tex.image
-S = Reuse()
+S = H.BakeScene.reopened(64)
 node = H.pptbf_nodes()[0]
 rnd = S.bake()          # saved with Random connected
 S.connect(node.outputs["PPTBF"], node.outputs["Equalized"], node.outputs["Mask"])
@@ -258,17 +245,7 @@ import numpy as np
 import bpy
 bpy.ops.wm.open_mainfile(filepath={str(blend)!r})
 import node_helpers as H
-class Reuse(H.BakeScene):
-    def __init__(self):
-        self.size = 128
-        self.scene = bpy.context.scene
-        self.object = bpy.data.objects["PPTBF test plane"]
-        self.material = bpy.data.materials["PPTBF test material"]
-        self.tree = self.material.node_tree
-        self.comb = next(n for n in self.tree.nodes if n.bl_idname == "ShaderNodeCombineXYZ")
-        self.tex = next(n for n in self.tree.nodes if n.bl_idname == "ShaderNodeTexImage")
-        self.image = self.tex.image
-S = Reuse()
+S = H.BakeScene.reopened(128)
 px = S.bake()
 first = np.load(os.path.join({str(tmp_path)!r}, "with_addon.npy"))
 print("RESULT " + json.dumps(dict(
