@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from addon.core import bake, evaluator, image_io, periodic, schema, threshold
+from addon.core import bake, evaluator, evaluators, image_io, periodic, schema, threshold
 from addon.core.errors import OutputError
 from addon.core.params_io import write_preset
 
@@ -36,9 +36,15 @@ def params():
     return _params()
 
 
+def _centres(p, size, domain="uv"):
+    """The uv-domain bake's samples: pixel centres ((i + 0.5)/N, (j + 0.5)/N), [j, i]."""
+    ev = evaluators.NumpyEvaluator(p, evaluator.domain_zoom(p, size, domain))
+    return evaluators.render_grid(ev, size, 0.5)
+
+
 @pytest.fixture(scope="module")
 def ref(params):
-    return evaluator.render(params, 64)
+    return _centres(params, 64)
 
 
 def _read(path):
@@ -113,7 +119,7 @@ def test_masks_equal_binary_quantile_with_ties(tmp_path):
     # so the quantile rule has to split a tied level by buffer order
     p = _params(tiling_type=0, window_shape=3, window_blend=0.0, jittering=0.9,
                 turbulence_amplitude=0.0)
-    v = evaluator.render(p, 80)["pptbf"]
+    v = _centres(p, 80)["pptbf"]
     assert np.unique(v).size < 50
     covs = [0.0, 0.1, 0.37, 0.5, 0.9, 1.0]
     r = bake.bake(p, 80, [f"mask@{c}" for c in covs] + ["mask"], tmp_path, fmt="png", tile_rows=7)
@@ -144,7 +150,7 @@ def test_equalized_is_the_empirical_cdf(tmp_path, params, ref):
 
 def test_equalized_zero_background_stays_zero(tmp_path):
     p = _params(tiling_type=0, window_shape=3, window_blend=0.0, jittering=0.9, turbulence_amplitude=0.0)
-    v = evaluator.render(p, 48)["pptbf"]
+    v = _centres(p, 48)["pptbf"]
     r = bake.bake(p, 48, "equalized", tmp_path)
     eq = _pix(r.files["equalized"])
     assert np.all(eq[v == v.min()] == 0)
@@ -283,18 +289,62 @@ def test_bad_format_depth(tmp_path, params, fmt, depth):
         bake.bake(params, 16, "mask", tmp_path, fmt=fmt, depth=depth)
 
 
-def test_image_backend_limits(tmp_path, params):
-    def render(p, size, domain="uv", tables=None):
-        return evaluator.render(p, size, domain, tables)
-    r = bake.bake(params, 32, "mask,random", tmp_path, backend=render, fmt="png")
-    ref = evaluator.render(params, 32)
-    assert np.array_equal(_pix(r.files["mask"]) > 0, threshold.binary_quantile(ref["pptbf"], 0.7) > 0)
-    with pytest.raises(bake.BakeError, match="seamless"):
-        bake.bake(params, 32, "mask", tmp_path, backend=render, seamless=True)
-    with pytest.raises(bake.BakeError, match="mask_aa"):
-        bake.bake(params, 32, "mask_aa", tmp_path, backend=render)
-    with pytest.raises(bake.BakeError, match="not available"):
-        bake.bake(params, 32, "mask", tmp_path, backend="osl")
+def test_pixel_centres_in_uv_and_i_over_n_in_paper(tmp_path, params):
+    (tmp_path / "uv").mkdir()
+    r = bake.bake(params, 32, "pptbf", tmp_path / "uv", fmt="exr")
+    assert np.array_equal(_pix(r.files["pptbf"]), _centres(params, 32)["pptbf"])
+    (tmp_path / "paper").mkdir()
+    r = bake.bake(params, 32, "pptbf", tmp_path / "paper", domain="paper")
+    assert np.array_equal(_pix(r.files["pptbf"]), evaluator.render(params, 32, "paper")["pptbf"])
+    assert r.params is not None and bake.pixel_offset("paper") == 0.0
+
+
+class _Counting(evaluators.NumpyEvaluator):
+    """A numpy evaluator class that counts its calls (the engine instantiates it)."""
+
+    calls = []
+
+    def grid(self, size, j0, j1, offset=0.0):
+        self.calls.append(("grid", j1 - j0, offset))
+        return super().grid(size, j0, j1, offset)
+
+    def points(self, u, v):
+        self.calls.append(("points", u.size))
+        return super().points(u, v)
+
+
+@pytest.mark.parametrize("seamless", [False, True])
+def test_evaluator_class_backend_has_every_feature(tmp_path, params, seamless):
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.mkdir()
+    b.mkdir()
+    _Counting.calls = []
+    ra = bake.bake(params, 40, ALL, a, backend=_Counting, seamless=seamless, tile_rows=9)
+    rb = bake.bake(params, 40, ALL, b, seamless=seamless)
+    assert ra.backend == "numpy" and {c[0] for c in _Counting.calls} == {"grid", "points"}
+    assert [c[1] for c in _Counting.calls if c[0] == "grid"] == [9, 9, 9, 9, 4]
+    assert all(c[2] == 0.5 for c in _Counting.calls if c[0] == "grid")
+    for lab in ra.files:
+        assert np.array_equal(_pix(ra.files[lab]), _pix(rb.files[lab]), equal_nan=True), lab
+
+
+def test_unknown_or_unavailable_backend(tmp_path, params):
+    with pytest.raises(bake.BakeError, match="unknown backend 'cuda'"):
+        bake.bake(params, 16, "mask", tmp_path, backend="cuda")
+    with pytest.raises(bake.BakeError, match="instance"):
+        bake.bake(params, 16, "mask", tmp_path, backend=evaluators.NumpyEvaluator(params, 10.0))
+    assert _listing(tmp_path) == []
+
+
+def test_iter_bake_steps_by_band_and_close_cancels(tmp_path, params):
+    steps = bake.iter_bake(params, 32, "mask,random", tmp_path, tile_rows=8)
+    fr = [next(steps) for _ in range(3)]
+    assert fr == sorted(fr) and 0 <= fr[0] < fr[2] < 1
+    assert any(n.endswith(".tmp.exr") or ".tmp" in n for n in _listing(tmp_path))
+    steps.close()
+    assert _listing(tmp_path) == []
+    done = list(bake.iter_bake(params, 32, "mask", tmp_path, tile_rows=8))
+    assert len(done) >= 8 and _listing(tmp_path) == ["pptbf_mask.exr"]
 
 
 # ----------------------------------------------------------------------- periodic, seamless
@@ -386,8 +436,8 @@ def test_seamless_edges(tmp_path, kw):
         plain_wraps.append(_steps(img_n)[1])
     assert sum(plain_wraps) > 2 * sum(wraps), (plain_wraps, wraps)
     # the wrap step is an ordinary step of the periodic function: column/row -1 is column/row N-1
-    t = np.arange(N, dtype=F32) / F32(N)
-    m1 = np.full(N, F32(-1) / F32(N))
+    t = (np.arange(N, dtype=F32) + F32(0.5)) / F32(N)     # pixel centres (uv domain)
+    m1 = np.full(N, F32(-0.5) / F32(N))
     kp, Z = seam.params, F32(seam.zoom)
     col, _ = evaluator.evaluate(kp, m1, t, Z, period=seam.period)
     row, _ = evaluator.evaluate(kp, t, m1, Z, period=seam.period)
@@ -432,8 +482,9 @@ def test_cli_bake_errors(tmp_path):
                          "--backend", "cuda"), "unknown backend 'cuda'")
     _one_line_error(_run("bake", "--params", pf, "--size", 16, "--outputs", "mask", "--out", tmp_path,
                          "--template", "a/{output}"), "path separator")
+    (tmp_path / "file").write_text("x")
     _one_line_error(_run("bake", "--params", pf, "--size", 16, "--outputs", "mask",
-                         "--out", tmp_path / "nope"), "does not exist")
+                         "--out", tmp_path / "file" / "sub"), "cannot create output folder")
     _one_line_error(_run("bake", "--params", pf, "--outputs", "mask", "--out", tmp_path), "--size")
     _one_line_error(_run("bake", "--preset", "no-such-preset", "--size", 16, "--outputs", "mask",
                          "--out", tmp_path), "preset 'no-such-preset' not found", "bricks")
@@ -441,7 +492,7 @@ def test_cli_bake_errors(tmp_path):
                          "--out", tmp_path), "outside [0, 1]")
     _one_line_error(_run("bake", "--params", pf, "--size", 16, "--outputs", "mask", "--out", tmp_path,
                          "--format", "png", "--depth", "half"), "depth")
-    assert _listing(tmp_path) == ["p.json"]
+    assert _listing(tmp_path) == ["file", "p.json"]
 
 
 def test_cli_jobs_file_with_a_bad_job(tmp_path):
@@ -453,7 +504,7 @@ def test_cli_jobs_file_with_a_bad_job(tmp_path):
         {"params": "p.json", "size": 32, "outputs": "mask,bogus", "out": "out", "name": "bad"},
         {"preset": "bricks", "size": 32, "outputs": "pptbf", "out": "out", "seamless": True,
          "depth": "half", "template": "{name}-{size}-{output}"},
-        {"params": "p.json", "size": 32, "outputs": "mask", "out": "missing-folder", "name": "nowhere"},
+        {"params": "p.json", "size": 32, "outputs": "mask", "out": "p.json/sub", "name": "nowhere"},
     ]
     jf = tmp_path / "jobs.json"
     jf.write_text(json.dumps(jobs))
@@ -462,7 +513,8 @@ def test_cli_jobs_file_with_a_bad_job(tmp_path):
     assert _listing(tmp_path / "out") == ["bricks-32-pptbf.exr", "p_mask.png", "p_random.png"]
     err = [ln for ln in proc.stderr.splitlines() if "error" in ln]
     assert any("job 2 (bad)" in ln and "unknown output 'bogus'" in ln for ln in err), proc.stderr
-    assert any("job 4 (nowhere)" in ln and "does not exist" in ln for ln in err), proc.stderr
+    assert any("job 4 (nowhere)" in ln and "cannot create output folder" in ln for ln in err), \
+        proc.stderr
     assert err[-1] == "pptbf: error: 2 of 4 jobs failed (job 2, 4)"
     assert "%" in proc.stderr
     assert "wrote" in proc.stdout and "seamless" in proc.stdout
@@ -472,22 +524,49 @@ def test_cli_jobs_file_with_a_bad_job(tmp_path):
 
 
 def test_cli_bake_with_a_backend_from_the_table(tmp_path, monkeypatch, capsys):
-    """Backends other than numpy come from cli.BACKENDS (full-image render functions)."""
-    from addon import cli
-    calls = []
+    """Backends come from addon.backends (evaluator classes); the engine drives them by bands."""
+    from addon import backends, cli
 
-    def loader():
-        def render(p, size, domain="uv", tables=None):
-            calls.append(size)
-            return evaluator.render(p, size, domain, tables)
-        return render
+    class Probe(evaluators.NumpyEvaluator):
+        name = "osl"
+        calls = []
 
-    monkeypatch.setitem(cli.BACKENDS, "osl", loader)
+        def grid(self, size, j0, j1, offset=0.0):
+            self.calls.append((size, j1 - j0, offset))
+            return super().grid(size, j0, j1, offset)
+
+    monkeypatch.setitem(backends._LOADERS, "osl", lambda: Probe)
     pf = tmp_path / "p.json"
     write_preset(pf, _params(), name="p")
+    out = tmp_path / "new" / "maps"
     assert cli.main(["bake", "--params", str(pf), "--size", "24", "--outputs", "mask", "--out",
-                     str(tmp_path), "--backend", "osl", "--quiet"]) == 0
-    assert calls == [24] and "osl" in capsys.readouterr().out
+                     str(out), "--backend", "osl", "--quiet", "--tile-rows", "10"]) == 0
+    assert Probe.calls == [(24, 10, 0.5), (24, 10, 0.5), (24, 4, 0.5)]
+    assert "osl" in capsys.readouterr().out and _listing(out) == ["p_mask.exr"]
+
+
+def test_cli_failed_bake_removes_the_folder_it_made(tmp_path):
+    proc = _run("bake", "--preset", "bricks", "--size", 16, "--outputs", "mask", "--out",
+                tmp_path / "a" / "b", "--template", "{nope}")
+    _one_line_error(proc, "template")
+    assert _listing(tmp_path) == []
+
+
+@pytest.mark.parametrize("name", ["bricks", "Bricks", "BRICKS.json", "Herringbone"])
+def test_preset_names_work_the_same_everywhere(tmp_path, name):
+    proc = _run("bake", "--preset", name, "--size", 16, "--outputs", "mask", "--out", tmp_path,
+                "--format", "png", "--backend", "numpy")
+    assert proc.returncode == 0, proc.stderr
+    stem = name.lower().replace(".json", "")
+    assert _listing(tmp_path) == [f"{stem}_mask.png"]
+    proc = _run("render", name, "--size", 16, "--out", tmp_path / "r" / "x.png", "--backend", "numpy")
+    assert proc.returncode == 0, proc.stderr
+    jobs = tmp_path / "jobs.json"
+    jobs.write_text(json.dumps([{"preset": name, "size": 8, "outputs": "mask", "out": "j",
+                                 "backend": "numpy"}]))
+    proc = _run("bake", "--jobs", jobs)
+    assert proc.returncode == 0, proc.stderr
+    assert _listing(tmp_path / "j") == [f"{stem}_mask.exr"]
 
 
 # ------------------------------------------------------------------------------ memory

@@ -313,7 +313,7 @@ print("RESULT " + json.dumps(dict(params=P.node_params(node), dir=lib.user_dir()
                            "--size", "32", "--outputs", "pptbf", "--out", str(out), "--quiet"],
                           cwd=str(repo_root), env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
-    assert [f.name for f in out.iterdir()] == ["Studio Hexagons_pptbf.exr"]
+    assert [f.name for f in out.iterdir()] == ["studio_hexagons_pptbf.exr"]   # named by the file stem
     assert Path(r["dir"], "studio_hexagons.json").is_file()
     from addon.core import params_io
     assert params_io.read_preset(str(Path(r["dir"], "studio_hexagons.json"))) == \

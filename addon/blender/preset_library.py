@@ -125,10 +125,12 @@ def list_presets(source=None) -> list:
 
 
 def get_preset(source: str, stem: str) -> Preset:
-    """The preset ``stem`` of ``source``; LookupError naming what exists."""
+    """The preset ``stem`` of ``source`` (file stem or display name, case-insensitive:
+    ``preset_paths.match_in``); LookupError naming what exists."""
     folder = builtin_dir() if source == BUILTIN else user_dir()
-    path = os.path.join(folder, f"{stem}.json")
-    if os.sep in stem or "/" in stem or not stem or not os.path.isfile(path):
+    bad = not stem or any(sep in stem for sep in ("/", "\\", os.sep))
+    path = None if bad else preset_paths.match_in(folder, stem)
+    if path is None:
         known = ", ".join(p.stem for p in list_presets(source)) or "none"
         kind = "built-in" if source == BUILTIN else "user"
         raise LookupError(f"no {kind} preset '{stem}' (available: {known})")

@@ -38,10 +38,11 @@ import numpy as np
 
 from . import atomic, periodic
 from .errors import OutputError
+from .evaluators import Evaluator, NumpyEvaluator, check_result
 
 F32 = np.float32
 
-__all__ = ["bake", "BakeResult", "BakeError", "BakeCancelled", "Output", "parse_outputs",
+__all__ = ["bake", "iter_bake", "open_backend", "pixel_offset", "BakeResult", "BakeError", "BakeCancelled", "Output", "parse_outputs",
            "check_template", "OUTPUT_KINDS", "FORMATS", "TEMPLATE_FIELDS", "MAX_SIZE",
            "DEFAULT_TEMPLATE", "output_files"]
 
@@ -95,9 +96,10 @@ class Output:
 
 
 def coverage_label(c: float) -> str:
-    """0.3 -> '030', 0.125 -> '0125', 1 -> '100', 0.05 -> '005' (4 decimals at most)."""
-    s = f"{float(c):.4f}"
-    whole, dec = s.split(".")
+    """0.3 -> '030', 0.125 -> '0125', 1 -> '100', 0.05 -> '005', 1e-9 -> '0000000001':
+    the shortest decimal of the float32 coverage, so different coverages never share a label."""
+    s = np.format_float_positional(F32(c), unique=True, trim="-")
+    whole, _, dec = s.partition(".")
     dec = dec.rstrip("0")
     dec = dec + "0" * (2 - len(dec)) if len(dec) < 2 else dec
     return whole + dec
@@ -209,6 +211,9 @@ def _file_name(template, name, label, size, ext) -> str:
                         f"(from the name '{name}')")
     if not stem.strip() or stem in (".", ".."):
         raise BakeError(f"template '{template}' gives an empty file name for output '{label}'")
+    if any(ord(ch) < 32 or ord(ch) == 127 for ch in stem):
+        raise BakeError(f"template {template!r} gives {stem!r} with a control character "
+                        f"(from the name {name!r})")
     return stem + ext
 
 
@@ -243,6 +248,7 @@ def _check_folder(out_dir) -> str:
     except OSError as ex:
         raise OutputError(f"cannot write to output folder '{folder}': "
                           f"{ex.strerror or ex}", folder, ex.errno) from None
+    atomic.remove_stale(folder)   # temp/scratch files of killed bakes (their PID is gone)
     return folder
 
 
@@ -266,67 +272,44 @@ class BakeResult:
 
 # ------------------------------------------------------------------------------ backends
 
-class _NumpyBackend:
-    name = "numpy"
-    tiled = True
-
-    def __init__(self, params, zoom, tables, period):
-        from . import evaluator
-        from .kernel_params import to_kernel
-        self._eval = evaluator.evaluate
-        self._kp = to_kernel(params)
-        self._zoom = zoom
-        self._tables = tables
-        self._period = period
-
-    def evaluate(self, u, v):
-        return self._eval(self._kp, u, v, self._zoom, self._tables, period=self._period)
-
-
-class _PointBackend(_NumpyBackend):
-    """An object with ``evaluate(params, u, v, zoom, tables=None, period=None)``."""
+class _LegacyPoints(Evaluator):
+    """An object with ``evaluate(params, u, v, zoom, tables=None, period=None)`` (point API)."""
 
     def __init__(self, obj, params, zoom, tables, period):
+        super().__init__(params, zoom, tables, period)
         self.name = getattr(obj, "name", type(obj).__name__)
-        self._eval = obj.evaluate
-        self._kp = params
-        self._zoom = zoom
-        self._tables = tables
-        self._period = period
+        self._obj = obj
 
-    def evaluate(self, u, v):
-        kw = {"period": self._period} if self._period is not None else {}
-        return self._eval(self._kp, u, v, self._zoom, tables=self._tables, **kw)
+    def points(self, u, v):
+        kw = {"period": self.period} if self.period is not None else {}
+        return self._obj.evaluate(self.params, u, v, self.zoom, tables=self.tables, **kw)
 
 
-class _ImageBackend:
-    """A full-image ``render(params, size, domain=..., tables=...)`` (OSL, GLSL): not tiled."""
-
-    tiled = False
-
-    def __init__(self, fn, name):
-        self.fn = fn
-        self.name = name
-
-
-def _backend(backend, params, zoom, tables, period, size, domain, need_points):
-    if backend is None or (isinstance(backend, str) and backend.strip().lower() == "numpy"):
-        return _NumpyBackend(params, zoom, tables, period)
-    if isinstance(backend, str):
-        raise BakeError(f"backend '{backend}' is not available to the bake engine (numpy is "
-                        f"built in; pass another backend's render function)")
-    if hasattr(backend, "evaluate"):
-        return _PointBackend(backend, params, zoom, tables, period)
+def open_backend(backend, params, zoom, tables, period):
+    """``(evaluator, name)`` for ``backend``: a name (numpy, glsl, osl, auto; see
+    ``addon/backends.py``), an ``Evaluator`` subclass or factory ``f(params, zoom, tables,
+    period)``, or an object with the point API ``evaluate(params, u, v, zoom, tables, period)``."""
+    if backend is None or isinstance(backend, str):
+        if backend is None or backend.strip().lower() == "numpy":
+            return NumpyEvaluator(params, zoom, tables, period), "numpy"
+        from .. import backends     # lazy: the GPU and OSL backends live outside core
+        try:
+            cls, name = backends.resolve(backend)
+        except backends.BackendUnavailable as ex:
+            raise BakeError(str(ex)) from None
+        return cls(params, zoom, tables, period), name
+    if isinstance(backend, Evaluator):
+        raise BakeError("pass an evaluator class or factory, not an instance (the engine binds "
+                        "it to the baked parameters, zoom and period)")
+    if hasattr(backend, "evaluate") and not isinstance(backend, type):
+        ev = _LegacyPoints(backend, params, zoom, tables, period)
+        return ev, ev.name
     if callable(backend):
-        name = getattr(backend, "backend_name", None) or getattr(backend, "__name__", "render")
-        if period is not None:
-            raise BakeError(f"backend '{name}' cannot bake seamless maps (the periodic mode is "
-                            f"only in the numpy evaluator)")
-        if need_points:
-            raise BakeError(f"backend '{name}' cannot bake mask_aa (it needs supersamples at "
-                            f"arbitrary points: use the numpy backend)")
-        return _ImageBackend(backend, name)
-    raise BakeError(f"backend {backend!r} is neither 'numpy' nor a render function")
+        ev = backend(params, zoom, tables, period)
+        if not hasattr(ev, "grid") or not hasattr(ev, "points"):
+            raise BakeError(f"backend {backend!r} did not return an evaluator (grid, points)")
+        return ev, getattr(ev, "name", type(ev).__name__)
+    raise BakeError(f"backend {backend!r} is neither a backend name nor an evaluator")
 
 
 # ------------------------------------------------------------------------- float32 keys
@@ -527,11 +510,14 @@ class _Writer:
             msg = out.geterror() or "close failed"
             raise OutputError(f"cannot write '{self.final}': {msg.replace(self.tmp, self.final)}",
                               self.final)
+        from .image_io import check_written
+        check_written(self.tmp, self.final)   # a full disk can truncate a PNG without an error
 
     def abort(self):
         try:
             if self.out is not None:
-                self.out.close()
+                with atomic.stderr_silenced():
+                    self.out.close()
         except Exception:   # noqa: BLE001 - already failing
             pass
         self.out = None
@@ -556,9 +542,16 @@ class _Scratch:
     def write(self, row0, band):
         data = np.ascontiguousarray(band, dtype=F32).tobytes()
         off = row0 * self.size * 4
-        while data:
-            n = os.pwrite(self.fd, data, off)
-            data, off = data[n:], off + n
+        try:
+            while data:
+                n = os.pwrite(self.fd, data, off)
+                data, off = data[n:], off + n
+        except OSError as ex:   # e.g. a full disk: name the folder and what the bake needs there
+            folder = os.path.dirname(self.path) or "."
+            need = self.size * self.size * 4 / 2 ** 20
+            raise OutputError(f"cannot write the bake's scratch file in '{folder}' ({need:.1f} MiB "
+                              f"besides the outputs): {ex.strerror or ex}", self.path,
+                              ex.errno) from None
 
     def read(self, row0, row1):
         n = (row1 - row0) * self.size * 4
@@ -610,45 +603,53 @@ class _Progress:
             self.fn(f, message)
 
 
-def _band_rows(size, tile_rows):
+def _band_rows(size, tile_rows, band_pixels=TILE_PIXELS):
+    """Bands of file rows (r0, r1), top row first: ``tile_rows`` rows each, else about
+    ``band_pixels`` pixels (the evaluator's preferred batch)."""
     if tile_rows is None:
-        tile_rows = max(1, TILE_PIXELS // size)
+        tile_rows = max(1, int(band_pixels) // size)
     tile_rows = int(tile_rows)
     if tile_rows < 1:
         raise BakeError(f"tile_rows must be >= 1, got {tile_rows}")
     return [(r, min(r + tile_rows, size)) for r in range(0, size, tile_rows)]
 
 
-def _grid(size, r0, r1):
-    """(u, v) float32 of file rows r0..r1-1 (row r <-> j = size - 1 - r), as evaluator.pixel_grid."""
-    t = np.arange(size, dtype=F32) / F32(size)
-    j = (size - 1 - np.arange(r0, r1)).astype(F32) / F32(size)
-    return np.broadcast_to(t[None, :], (r1 - r0, size)), np.broadcast_to(j[:, None], (r1 - r0, size))
+def pixel_offset(domain: str) -> float:
+    """Where a bake samples pixel (i, j): ``((i + o) / N, (j + o) / N)``. The uv domain uses
+    pixel centres (o = 0.5), as Blender's bake and image lookup do, so a baked map sits on
+    the procedural; the paper domain keeps the authors' i / N (o = 0)."""
+    return 0.5 if domain == "uv" else 0.0
 
 
-def bake(params, size, outputs, out_dir, template=DEFAULT_TEMPLATE, fmt="exr", depth=None,
-         seamless=False, backend="numpy", tables=None, progress=None, cancel=None, *,
-         name="pptbf", domain="uv", tile_rows=None, aa_samples=2) -> BakeResult:
-    """Bake ``outputs`` of ``params`` at ``size`` x ``size`` into ``out_dir``.
+@dataclass
+class _Plan:
+    """A checked bake request."""
+    params: dict
+    size: int
+    outs: list
+    fmt: str
+    depth: object
+    files: dict
+    folder: str
+    tables: object
+    zoom: object
+    moved: dict
+    period: object
+    seamless: bool
+    offset: float
+    aa_samples: int
+    tile_rows: object
 
-    ``outputs``: list or comma-separated names (see the module doc); ``template``: file
-    name without extension, fields ``{name}``, ``{output}``, ``{size}``; ``fmt``: exr |
-    png | tif; ``depth``: exr half|float (float), png 8|16 (8), tif 8|16|float (16);
-    ``seamless``: snap the parameters to the nearest periodic ones and evaluate in the
-    periodic mode (``BakeResult.moved`` says what moved); ``backend``: "numpy", or a
-    full-image ``render(params, size, domain=, tables=)`` function (OSL, GLSL; no
-    tiling, no seamless, no mask_aa); ``progress(fraction, message)``; ``cancel()``
-    returning True stops the bake with ``BakeCancelled``. ``tile_rows``: rows per band
-    (default 2^18 pixels per band); ``aa_samples``: mask_aa supersamples per axis (2, 4).
+    def coverage(self, o) -> float:
+        return float(self.params["threshold"]) if o.coverage is None else o.coverage
 
-    Every file goes to a temporary name in ``out_dir``; all are renamed into place
-    when every output succeeded; on failure or cancel no file is left behind.
-    """
+
+def _plan(params, size, outputs, out_dir, template, fmt, depth, seamless, tables, name, domain,
+          tile_rows, aa_samples, offset) -> _Plan:
     from . import evaluator
     from .schema import validate
     from .tables import project_tables
 
-    t_start = time.perf_counter()
     if isinstance(size, bool) or not isinstance(size, (int, np.integer)):
         raise BakeError(f"size must be an integer, got {size!r}")
     size = int(size)
@@ -666,221 +667,279 @@ def bake(params, size, outputs, out_dir, template=DEFAULT_TEMPLATE, fmt="exr", d
     for path in files.values():
         if os.path.isdir(path):
             raise OutputError(f"cannot write '{path}': it is a folder", path)
-    bands = _band_rows(size, tile_rows)
+    _band_rows(size, tile_rows)     # validates tile_rows
     tables = project_tables() if tables is None else tables
-
     zoom = evaluator.domain_zoom(params, size, domain)
     moved, period = {}, None
     if seamless:
         params, zoom, moved = periodic.snap_seamless(params, zoom)
         if "zoom" in moved:
-            R = params["resolution"]
             base = 400.0 if domain == "uv" else float(size)
-            moved["resolution"] = (float(R), base / float(zoom))
+            moved["resolution"] = (float(params["resolution"]), base / float(zoom))
         period = periodic.uv_period(params, zoom)
-    need_aa = any(o.kind == "mask_aa" for o in outs)
-    be = _backend(backend, params, zoom, tables, period, size, domain, need_aa)
+    offset = pixel_offset(domain) if offset is None else float(offset)
+    return _Plan(params, size, outs, fmt, depth, files, folder, tables, zoom, moved, period,
+                 bool(seamless), offset, aa_samples, tile_rows)
 
-    default_cov = float(params["threshold"])
-    coverages = sorted({default_cov if o.coverage is None else o.coverage
-                        for o in outs if o.is_mask})
-    integer = depth in (8, 16)
-    streamed = [o for o in outs if o.kind == "random" or (o.kind == "pptbf" and not integer)]
-    deferred = [o for o in outs if o not in streamed]
-    need_dist = bool(deferred)
-    equalize = any(o.kind == "equalized" for o in outs)
 
-    prog = _Progress(progress, cancel, {"A": 1.0, "B": 0.03 if need_dist else 0.0,
-                                        "D": (0.05 + (0.6 if need_aa else 0.0)) if need_dist else 0.0})
-    writers, scratch = {}, None
-    result = BakeResult(files=dict(files), size=size, format=fmt, depth=depth, seamless=bool(seamless),
-                        backend=be.name, zoom=float(zoom), moved=moved, period=period, params=params)
-    committed = False
+def bake(params, size, outputs, out_dir, template=DEFAULT_TEMPLATE, fmt="exr", depth=None,
+         seamless=False, backend="numpy", tables=None, progress=None, cancel=None, *,
+         name="pptbf", domain="uv", tile_rows=None, aa_samples=2, offset=None) -> BakeResult:
+    """Bake ``outputs`` of ``params`` at ``size`` x ``size`` into ``out_dir``.
+
+    ``outputs``: list or comma-separated names (see the module doc); ``template``: file
+    name without extension, fields ``{name}``, ``{output}``, ``{size}``; ``fmt``: exr |
+    png | tif; ``depth``: exr half|float (float), png 8|16 (8), tif 8|16|float (16);
+    ``seamless``: snap the parameters to the nearest periodic ones and evaluate in the
+    periodic mode (``BakeResult.moved`` says what moved); ``backend``: a backend name
+    (numpy, glsl, osl, auto), an ``Evaluator`` class or a factory (``open_backend``);
+    ``progress(fraction, message)``; ``cancel()`` returning True stops the bake with
+    ``BakeCancelled``. ``tile_rows``: rows per band (default: the evaluator's
+    ``band_pixels``); ``aa_samples``: mask_aa supersamples per axis (2, 4); ``offset``:
+    pixel sampling offset (default ``pixel_offset(domain)``).
+
+    Every file goes to a temporary name in ``out_dir``; all are renamed into place
+    when every output succeeded; on failure or cancel no file is left behind.
+    """
+    steps = iter_bake(params, size, outputs, out_dir, template, fmt, depth, seamless, backend,
+                      tables, progress, cancel, name=name, domain=domain, tile_rows=tile_rows,
+                      aa_samples=aa_samples, offset=offset)
+    while True:
+        try:
+            next(steps)
+        except StopIteration as done:
+            return done.value
+
+
+def iter_bake(params, size, outputs, out_dir, template=DEFAULT_TEMPLATE, fmt="exr", depth=None,
+              seamless=False, backend="numpy", tables=None, progress=None, cancel=None, *,
+              name="pptbf", domain="uv", tile_rows=None, aa_samples=2, offset=None):
+    """``bake`` one band at a time: a generator that yields the progress fraction after each
+    band and returns the ``BakeResult``, so that a caller (Blender's timer) can spread a bake
+    over event-loop ticks. ``close()`` on it cancels the bake (no file left behind).
+    Request errors are raised at once, before the first step."""
+    t_start = time.perf_counter()
+    plan = _plan(params, size, outputs, out_dir, template, fmt, depth, seamless, tables, name,
+                 domain, tile_rows, aa_samples, offset)
+    return _steps(plan, backend, progress, cancel, t_start)
+
+
+def _steps(plan, backend, progress, cancel, t_start):
+    ev = None
     try:
-        prog.check()
-        base_attrs = {"PPTBF:size": size, "PPTBF:seamless": int(bool(seamless)),
-                      "PPTBF:zoom": float(zoom)}
-
-        def open_writer(o, extra=None):
-            attrs = dict(base_attrs, **{"PPTBF:output": o.label})
-            if extra:
-                attrs.update(extra)
-            writers[o.label] = _Writer(files[o.label], size, fmt, depth, attrs)
-
-        for o in streamed:
-            open_writer(o)
-        dist = _Distribution(equalize) if need_dist else None
-        if need_dist:
-            scratch = _Scratch(folder, size)
-
-        # --- pass A: evaluate -----------------------------------------------------------
-        full = None
-        if not be.tiled:
-            prog("A", 0.0, f"rendering {size}x{size} ({be.name})")
-            res = be.fn(params, size, domain=domain, tables=tables)
-            full = {k: np.asarray(res[k], dtype=F32) for k in ("pptbf", "random")}
-            if full["pptbf"].shape != (size, size) or full["random"].shape != (size, size):
-                raise RuntimeError(f"backend '{be.name}' returned shapes {full['pptbf'].shape}, "
-                                   f"{full['random'].shape}; expected {(size, size)}")
-        for bi, (r0, r1) in enumerate(bands):
-            prog.check()
-            prog("A", r0 / size, f"evaluating rows {r0}-{r1 - 1} of {size}")
-            if full is None:
-                u, v = _grid(size, r0, r1)
-                val, rnd = be.evaluate(u, v)
-                val = np.asarray(val, dtype=F32).reshape(r1 - r0, size)
-                rnd = np.asarray(rnd, dtype=F32).reshape(r1 - r0, size)
-            else:
-                jr = size - 1 - np.arange(r0, r1)
-                val, rnd = full["pptbf"][jr], full["random"][jr]
-            for o in streamed:
-                writers[o.label].write(r0, val if o.kind == "pptbf" else rnd)
-            if need_dist:
-                scratch.write(r0, val)
-                dist.add(val)
-        full = None
-        prog("A", 1.0, "evaluated")
-
-        if need_dist:
-            # --- thresholds (exact float32 k-th largest) and pass B -------------------------
-            thr = {}
-            for c in coverages:
-                k = min(int(math.floor(c * dist.n + 0.5)), dist.n_valid)
-                t = _Threshold(c, k)
-                if k > 0:
-                    t.bin, t.above = dist.kth_largest_bin(k)
-                thr[c] = t
-            targets = sorted({t.bin for t in thr.values() if t.k > 0})
-            sub = {b: np.zeros(256, np.int64) for b in targets}
-            sub_band = {b: [] for b in targets}
-            if targets:
-                for bi, (r0, r1) in enumerate(bands):
-                    prog.check()
-                    prog("B", r0 / size, "thresholds")
-                    val = scratch.read(r0, r1).ravel()
-                    val = val[~np.isnan(val)]
-                    key = _keys(val)
-                    hi = key >> np.uint32(32 - _HIST_BITS)
-                    for b in targets:
-                        lo = (key[hi == b] & np.uint32(0xFF)).astype(np.intp)
-                        h = np.bincount(lo, minlength=256)
-                        sub[b] += h
-                        sub_band[b].append(h)
-            for t in thr.values():
-                if t.k == 0:
-                    continue
-                h = sub[t.bin]
-                cum = np.cumsum(h[::-1])        # counts of lo >= 255, >= 254, ...
-                i = int(np.searchsorted(cum, t.k - t.above))
-                lo_t = 255 - i
-                t.key = (t.bin << 8) | lo_t
-                t.value = float(_key_value(t.key))
-                greater = t.above + int(h[lo_t + 1:].sum())
-                t.need_ties = t.k - greater
-                t.band_ties = [int(hb[lo_t]) for hb in sub_band[t.bin]]
-                t.all_ties_white = t.need_ties >= int(h[lo_t])
-                t.prepare_bands()
-            prog("B", 1.0, "thresholds")
-
-            # --- pass D: distribution outputs -------------------------------------------------
-            for o in deferred:
-                extra = {}
-                if o.is_mask:
-                    t = thr[default_cov if o.coverage is None else o.coverage]
-                    extra = {"PPTBF:coverage": float(t.coverage), "PPTBF:threshold": float(t.value)}
-                    if o.kind == "mask_aa":
-                        extra["PPTBF:aa_samples"] = int(aa_samples)
-                if o.kind == "pptbf":
-                    scale = dist.vmax if dist.vmax > 0 and math.isfinite(dist.vmax) else 1.0
-                    extra = {"PPTBF:scale": float(scale)}
-                open_writer(o, extra)
-            below = dist.equalizer() if equalize else None
-            white = {o.label: 0 for o in deferred if o.is_mask}
-            aa_sum = {o.label: 0.0 for o in deferred if o.kind == "mask_aa"}
-            aa_cov = sorted({(default_cov if o.coverage is None else o.coverage)
-                             for o in deferred if o.kind == "mask_aa"})
-            n_super = 0
-            for bi, (r0, r1) in enumerate(bands):
-                prog.check()
-                prog("D", r0 / size, f"writing rows {r0}-{r1 - 1} of {size}")
-                val = scratch.read(r0, r1)
-                masks = {c: _mask_band(val, thr[c], bi) for c in coverages
-                         if any((o.is_mask and (default_cov if o.coverage is None else o.coverage) == c)
-                                for o in deferred)}
-                aa = {}
-                if aa_cov:
-                    aa, ns = _aa_band(be, scratch, val, r0, r1, size, {c: thr[c] for c in aa_cov},
-                                      masks, aa_samples, seamless)
-                    n_super += ns
-                for o in deferred:
-                    w = writers[o.label]
-                    if o.kind == "pptbf":
-                        scale = dist.vmax if dist.vmax > 0 and math.isfinite(dist.vmax) else 1.0
-                        w.write(r0, val.astype(np.float64) / scale)
-                    elif o.kind == "equalized":
-                        w.write(r0, dist.equalize(val, below))
-                    elif o.kind == "mask":
-                        m = masks[default_cov if o.coverage is None else o.coverage]
-                        white[o.label] += int(m.sum())
-                        w.write(r0, m, "binary")
-                    elif o.kind == "mask_aa":
-                        a = aa[default_cov if o.coverage is None else o.coverage]
-                        aa_sum[o.label] += float(a.sum(dtype=np.float64))
-                        w.write(r0, a)
-            prog("D", 1.0, "written")
-            n = float(size * size)
-            for o in deferred:
-                if o.is_mask:
-                    t = thr[default_cov if o.coverage is None else o.coverage]
-                    s = {"coverage": t.coverage, "threshold": t.value}
-                    if o.kind == "mask":
-                        s["white_fraction"] = white[o.label] / n
-                    else:
-                        s["mean"] = aa_sum[o.label] / n
-                        s["supersampled_pixels"] = n_super
-                    result.stats[o.label] = s
-                elif o.kind == "equalized":
-                    result.stats[o.label] = {"rank_error_bound": dist.rank_error_bound()}
-                elif o.kind == "pptbf":
-                    result.stats[o.label] = {"scale": dist.vmax}
-
-        # --- commit -------------------------------------------------------------------------
-        for w in writers.values():
-            w.close()
-        prog.check()
-        for o in outs:
-            w = writers[o.label]
-            os.replace(w.tmp, w.final)
-        committed = True
-    except BaseException:
-        for w in writers.values():
-            w.abort()
-        raise
+        _Progress(None, cancel, {"A": 1.0}).check()
+        ev, be_name = open_backend(backend, plan.params, plan.zoom, plan.tables, plan.period)
+        result = BakeResult(files=dict(plan.files), size=plan.size, format=plan.fmt,
+                            depth=plan.depth, seamless=plan.seamless, backend=be_name,
+                            zoom=float(plan.zoom), moved=plan.moved, period=plan.period,
+                            params=plan.params)
+        yield from _Run(plan, ev, progress, cancel, result).steps()
     finally:
-        if scratch is not None:
-            scratch.close()
-        if not committed:
-            for w in writers.values():
-                _remove(w.tmp)
+        if ev is not None:
+            ev.close()
     result.seconds = time.perf_counter() - t_start
     if progress is not None:
         progress(1.0, "done")
     return result
 
 
-def _aa_band(be, scratch, val, r0, r1, size, thrs, masks, S, seamless):
-    """mask_aa of a band: mask value where the 3x3 neighbourhood is on one side of the threshold,
-    else the mean of S x S supersamples (ties with the threshold take the pixel's mask value)."""
-    h = r1 - r0
-    rows = np.arange(r0 - 1, r1 + 1)
-    rows = np.mod(rows, size) if seamless else np.clip(rows, 0, size - 1)
-    ext = scratch.rows(rows)                   # (h + 2, N) with halo rows
-    if seamless:
-        ext = np.concatenate((ext[:, -1:], ext, ext[:, :1]), axis=1)
-    else:
-        ext = np.concatenate((ext[:, :1], ext, ext[:, -1:]), axis=1)
+class _Run:
+    """The passes of one bake: A evaluates (streamed outputs, scratch, histogram), B finds the
+    exact thresholds, D writes the distribution outputs; then every file is renamed into place."""
+
+    def __init__(self, plan, ev, progress, cancel, result):
+        self.p, self.ev, self.result = plan, ev, result
+        self.bands = _band_rows(plan.size, plan.tile_rows, getattr(ev, "band_pixels", TILE_PIXELS))
+        integer = plan.depth in (8, 16)
+        self.streamed = [o for o in plan.outs
+                         if o.kind == "random" or (o.kind == "pptbf" and not integer)]
+        self.deferred = [o for o in plan.outs if o not in self.streamed]
+        self.need_aa = any(o.kind == "mask_aa" for o in plan.outs)
+        self.coverages = sorted({plan.coverage(o) for o in plan.outs if o.is_mask})
+        d = (0.05 + (0.6 if self.need_aa else 0.0)) if self.deferred else 0.0
+        self.prog = _Progress(progress, cancel, {"A": 1.0, "B": 0.03 if self.deferred else 0.0,
+                                                 "D": d})
+        self.writers, self.scratch, self.dist = {}, None, None
+
+    def open_writer(self, o, extra=None):
+        p = self.p
+        attrs = {"PPTBF:size": p.size, "PPTBF:seamless": int(p.seamless),
+                 "PPTBF:zoom": float(p.zoom), "PPTBF:offset": float(p.offset),
+                 "PPTBF:output": o.label}
+        attrs.update(extra or {})
+        self.writers[o.label] = _Writer(p.files[o.label], p.size, p.fmt, p.depth, attrs)
+
+    def steps(self):
+        committed = False
+        try:
+            self.prog.check()
+            for o in self.streamed:
+                self.open_writer(o)
+            if self.deferred:
+                self.dist = _Distribution(any(o.kind == "equalized" for o in self.deferred))
+                self.scratch = _Scratch(self.p.folder, self.p.size)
+            yield from self.pass_a()
+            if self.deferred:
+                thr = yield from self.pass_b()
+                yield from self.pass_d(thr)
+            for w in self.writers.values():
+                w.close()
+            self.prog.check()
+            with atomic.signals_deferred():   # all files renamed into place, or none
+                for o in self.p.outs:
+                    w = self.writers[o.label]
+                    os.replace(w.tmp, w.final)
+                committed = True
+        except BaseException:
+            for w in self.writers.values():
+                w.abort()
+            raise
+        finally:
+            if self.scratch is not None:
+                self.scratch.close()
+            if not committed:
+                for w in self.writers.values():
+                    _remove(w.tmp)
+
+    def band(self, r0, r1):
+        """(value, random) of file rows r0..r1-1 (file order: top row first)."""
+        n = self.p.size
+        val, rnd = self.ev.grid(n, n - r1, n - r0, self.p.offset)
+        val, rnd = check_result(self.result.backend, (r1 - r0, n), val, rnd)
+        return val[::-1], rnd[::-1]
+
+    def pass_a(self):
+        n = self.p.size
+        for r0, r1 in self.bands:
+            self.prog.check()
+            self.prog("A", r0 / n, f"evaluating rows {r0}-{r1 - 1} of {n}")
+            val, rnd = self.band(r0, r1)
+            for o in self.streamed:
+                self.writers[o.label].write(r0, val if o.kind == "pptbf" else rnd)
+            if self.scratch is not None:
+                self.scratch.write(r0, val)
+                self.dist.add(val)
+            yield self.prog.last
+        self.prog("A", 1.0, "evaluated")
+
+    def pass_b(self):
+        """Exact float32 k-th largest value per coverage (a generator returning the thresholds)."""
+        dist, n = self.dist, self.p.size
+        thr = {}
+        for c in self.coverages:
+            t = _Threshold(c, min(int(math.floor(c * dist.n + 0.5)), dist.n_valid))
+            if t.k > 0:
+                t.bin, t.above = dist.kth_largest_bin(t.k)
+            thr[c] = t
+        targets = sorted({t.bin for t in thr.values() if t.k > 0})
+        sub = {b: np.zeros(256, np.int64) for b in targets}
+        sub_band = {b: [] for b in targets}
+        for r0, r1 in (self.bands if targets else []):
+            self.prog.check()
+            self.prog("B", r0 / n, "thresholds")
+            val = self.scratch.read(r0, r1).ravel()
+            key = _keys(val[~np.isnan(val)])
+            hi = key >> np.uint32(32 - _HIST_BITS)
+            for b in targets:
+                h = np.bincount((key[hi == b] & np.uint32(0xFF)).astype(np.intp), minlength=256)
+                sub[b] += h
+                sub_band[b].append(h)
+            yield self.prog.last
+        for t in thr.values():
+            if t.k > 0:
+                _refine(t, sub[t.bin], sub_band[t.bin])
+        self.prog("B", 1.0, "thresholds")
+        return thr
+
+    def open_deferred(self, thr):
+        p = self.p
+        for o in self.deferred:
+            extra = {}
+            if o.is_mask:
+                t = thr[p.coverage(o)]
+                extra = {"PPTBF:coverage": float(t.coverage), "PPTBF:threshold": float(t.value)}
+                if o.kind == "mask_aa":
+                    extra["PPTBF:aa_samples"] = int(p.aa_samples)
+            elif o.kind == "pptbf":
+                extra = {"PPTBF:scale": float(self.scale())}
+            self.open_writer(o, extra)
+
+    def scale(self):
+        vmax = self.dist.vmax
+        return vmax if vmax > 0 and math.isfinite(vmax) else 1.0
+
+    def pass_d(self, thr):
+        p, n = self.p, self.p.size
+        self.open_deferred(thr)
+        below = self.dist.equalizer() if any(o.kind == "equalized" for o in self.deferred) else None
+        mask_cov = sorted({p.coverage(o) for o in self.deferred if o.is_mask})
+        aa_cov = sorted({p.coverage(o) for o in self.deferred if o.kind == "mask_aa"})
+        sums = {o.label: 0.0 for o in self.deferred if o.is_mask}
+        n_super = 0
+        for bi, (r0, r1) in enumerate(self.bands):
+            self.prog.check()
+            self.prog("D", r0 / n, f"writing rows {r0}-{r1 - 1} of {n}")
+            val = self.scratch.read(r0, r1)
+            masks = {c: _mask_band(val, thr[c], bi) for c in mask_cov}
+            aa = {}
+            if aa_cov:
+                aa, ns = _aa_band(self.ev, self.scratch, val, r0, r1, p,
+                                  {c: thr[c] for c in aa_cov}, masks)
+                n_super += ns
+            for o in self.deferred:
+                w = self.writers[o.label]
+                if o.kind == "pptbf":
+                    w.write(r0, val.astype(np.float64) / self.scale())
+                elif o.kind == "equalized":
+                    w.write(r0, self.dist.equalize(val, below))
+                elif o.kind == "mask":
+                    m = masks[p.coverage(o)]
+                    sums[o.label] += int(m.sum())
+                    w.write(r0, m, "binary")
+                else:   # mask_aa
+                    a = aa[p.coverage(o)]
+                    sums[o.label] += float(a.sum(dtype=np.float64))
+                    w.write(r0, a)
+            yield self.prog.last
+        self.prog("D", 1.0, "written")
+        self.record_stats(thr, sums, n_super)
+
+    def record_stats(self, thr, sums, n_super):
+        n = float(self.p.size) ** 2
+        for o in self.deferred:
+            if o.is_mask:
+                t = thr[self.p.coverage(o)]
+                s = {"coverage": t.coverage, "threshold": t.value}
+                if o.kind == "mask":
+                    s["white_fraction"] = sums[o.label] / n
+                else:
+                    s["mean"] = sums[o.label] / n
+                    s["supersampled_pixels"] = n_super
+                self.result.stats[o.label] = s
+            elif o.kind == "equalized":
+                self.result.stats[o.label] = {"rank_error_bound": self.dist.rank_error_bound()}
+            elif o.kind == "pptbf":
+                self.result.stats[o.label] = {"scale": self.dist.vmax}
+
+
+def _refine(t: _Threshold, h, band_hists):
+    """Exact threshold value inside its histogram bin from the bin's low-bit histogram ``h``."""
+    cum = np.cumsum(h[::-1])        # counts of lo >= 255, >= 254, ...
+    i = int(np.searchsorted(cum, t.k - t.above))
+    lo_t = 255 - i
+    t.key = (t.bin << 8) | lo_t
+    t.value = float(_key_value(t.key))
+    greater = t.above + int(h[lo_t + 1:].sum())
+    t.need_ties = t.k - greater
+    t.band_ties = [int(hb[lo_t]) for hb in band_hists]
+    t.all_ties_white = t.need_ties >= int(h[lo_t])
+    t.prepare_bands()
+
+
+def _edge_pixels(ext, thrs, h, size):
+    """Pixels whose 3x3 neighbourhood straddles a threshold: (any coverage, per coverage)."""
     need = np.zeros((h, size), bool)
-    cls_c = {}
+    per = {}
     for c, t in thrs.items():
         tv = F32(t.value)
         cls = np.where(ext > tv, 1, np.where(ext == tv, 0, -1)).astype(np.int8)   # NaN -> -1
@@ -891,26 +950,41 @@ def _aa_band(be, scratch, val, r0, r1, size, thrs, masks, S, seamless):
                 s = cls[dy:dy + h, dx:dx + size]
                 lo = np.minimum(lo, s)
                 hi = np.maximum(hi, s)
-        cls_c[c] = lo != hi
-        need |= lo != hi
+        per[c] = lo != hi
+        need |= per[c]
+    return need, per
+
+
+def _aa_band(ev, scratch, val, r0, r1, plan, thrs, masks):
+    """mask_aa of a band: mask value where the 3x3 neighbourhood is on one side of the threshold,
+    else the mean of S x S supersamples (ties with the threshold take the pixel's mask value)."""
+    size, S, seamless = plan.size, plan.aa_samples, plan.seamless
+    h = r1 - r0
+    rows = np.arange(r0 - 1, r1 + 1)
+    rows = np.mod(rows, size) if seamless else np.clip(rows, 0, size - 1)
+    ext = scratch.rows(rows)                   # (h + 2, N) with halo rows
+    edge = (ext[:, -1:], ext[:, :1]) if seamless else (ext[:, :1], ext[:, -1:])
+    ext = np.concatenate((edge[0], ext, edge[1]), axis=1)
+    need, per = _edge_pixels(ext, thrs, h, size)
     out = {c: masks[c].astype(F32) for c in thrs}
     idx = np.flatnonzero(need)
-    if idx.size:
-        rr, ii = np.divmod(idx, size)
-        j = (size - 1 - (r0 + rr)).astype(np.float64)
-        offs = (np.arange(S) + 0.5) / S - 0.5
-        ox, oy = np.meshgrid(offs, offs)
-        u = ((ii[:, None] + ox.ravel()[None, :]) / size).astype(F32)
-        v = ((j[:, None] + oy.ravel()[None, :]) / size).astype(F32)
-        sv, _ = be.evaluate(u, v)
-        sv = np.asarray(sv, dtype=F32).reshape(idx.size, S * S)
-        for c, t in thrs.items():
-            tv = F32(t.value)
-            mpx = masks[c].ravel()[idx].astype(F32)[:, None]
-            b = np.where(sv > tv, F32(1), np.where(sv == tv, mpx, F32(0)))
-            a = b.mean(axis=1, dtype=np.float64).astype(F32)
-            sel = cls_c[c].ravel()[idx]
-            flat = out[c].ravel()
-            flat[idx[sel]] = a[sel]
-            out[c] = flat.reshape(h, size)
+    if not idx.size:
+        return out, 0
+    rr, ii = np.divmod(idx, size)
+    j = (size - 1 - (r0 + rr)).astype(np.float64) + plan.offset
+    offs = (np.arange(S) + 0.5) / S - 0.5
+    ox, oy = np.meshgrid(offs, offs)
+    u = ((ii[:, None] + plan.offset + ox.ravel()[None, :]) / size).astype(F32)
+    v = ((j[:, None] + oy.ravel()[None, :]) / size).astype(F32)
+    sv, _ = check_result(getattr(ev, "name", "evaluator"), u.shape, *ev.points(u, v))
+    sv = sv.reshape(idx.size, S * S)
+    for c, t in thrs.items():
+        tv = F32(t.value)
+        mpx = masks[c].ravel()[idx].astype(F32)[:, None]
+        b = np.where(sv > tv, F32(1), np.where(sv == tv, mpx, F32(0)))
+        a = b.mean(axis=1, dtype=np.float64).astype(F32)
+        sel = per[c].ravel()[idx]
+        flat = out[c].ravel()
+        flat[idx[sel]] = a[sel]
+        out[c] = flat.reshape(h, size)
     return out, int(idx.size)

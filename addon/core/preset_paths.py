@@ -25,7 +25,7 @@ import re
 import sys
 
 __all__ = ["BUILTIN_DIR", "slug", "blender_user_roots", "user_preset_dirs", "preset_dirs",
-           "list_presets", "find"]
+           "list_presets", "find", "match_in"]
 
 BUILTIN_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(
     os.path.abspath(__file__)))), "presets")
@@ -116,17 +116,55 @@ def list_presets(env=None, platform=None) -> list:
     return out
 
 
-def find(name: str, env=None, platform=None):
-    """Path of the preset ``name`` (a file stem, or a display name such as "My Bricks"), or
-    None: the built-in presets first, then the user folders in order."""
-    stems = [name]
+def _key(name) -> str:
+    n = str(name).strip()
+    if n.lower().endswith(".json"):
+        n = n[:-5]
+    return n.casefold()
+
+
+def _display_name(path: str):
+    import json
     try:
-        stems.append(slug(name))
+        with open(path, encoding="utf-8-sig") as f:
+            doc = json.load(f)
+    except (OSError, ValueError, RecursionError):
+        return None
+    name = doc.get("name") if isinstance(doc, dict) else None
+    return name if isinstance(name, str) else None
+
+
+def match_in(folder: str, name: str):
+    """Path of the preset ``name`` in ``folder`` or None. One rule everywhere (CLI, jobs files,
+    Blender's preset operators): the file stem, its slug or the display name, case-insensitive,
+    with or without ``.json``; stems win over display names."""
+    key = _key(name)
+    if not key:
+        return None
+    try:
+        files = sorted(f for f in os.listdir(folder)
+                       if f.lower().endswith(".json") and not f.startswith("."))
+    except OSError:
+        return None
+    try:
+        keys = {key, slug(key)}
     except ValueError:
-        pass
+        keys = {key}
+    for f in files:
+        if f[:-5].casefold() in keys:
+            return os.path.join(folder, f)
+    for f in files:
+        shown = _display_name(os.path.join(folder, f))
+        if shown is not None and shown.strip().casefold() == key:
+            return os.path.join(folder, f)
+    return None
+
+
+def find(name: str, env=None, platform=None):
+    """Path of the preset ``name`` (see :func:`match_in`), or None: the built-in presets
+    first, then the user folders in order."""
     for d in preset_dirs(env, platform):
-        for stem in stems:
-            path = os.path.join(d, stem + ".json")
-            if os.path.isfile(path):
-                return path
+        path = match_in(d, name)
+        if path is not None:
+            return path
     return None
