@@ -47,26 +47,65 @@ float pptbf_nu(int perm[1024], int a, int b)
     return pptbf_next(sh, sl);
 }
 
+// Periodic mode (docs/osl.md, "Periodic mode"; addon/core/periodic.py): o + ((n - o) mod p),
+// the canonical copy of lattice index n.
+int pptbf_wrap(int n, int p, int o)
+{
+    int m = (n - o) % p;
+    if (m < 0)
+        m += p;
+    return o + m;
+}
+
+// Cell coordinate fa + num / den of a deterministic tiling (num a small half-integer
+// multiple of 1/den units). Periodic (P > 0): re-expressed relative to the cell's home unit
+// square a + floor(num / den), which is wrapped; sh = the integer shift (home - wrapped).
+float pptbf_cellc(float fa, float num, float den, int a, int P, int O, output float sh)
+{
+    sh = 0.0;
+    if (P > 0) {
+        int k = int(floor(num / den));
+        int h = a + k;
+        int w = pptbf_wrap(h, P, O);
+        sh = float(h - w);
+        return float(w) + (num - float(k) * den) / den;
+    }
+    return fa + num / den;
+}
+
 // §4.2.1 pave (REGULAR, IRREGULAR, IRREGULARX). The border offsets are shared between
 // neighbours: e_T of row j is e_B of row j + 1 and e_R of column i is e_L of column i + 1
 // (same seeding arguments: X_c + 1 and Y_r + 1 are exact small integers), so 4 + 3*4 nu()
 // instead of 4*9; with r = 0 the offsets are (+-)0 and no draw is made (each nu() has its
 // own seeding, so skipping one has no side effect).
+// Periodic (Px > 0): the seeds, row offsets and cells use the wrapped column/row, (tx, ty)
+// = unwrapped - wrapped.
 void pptbf_pave(int perm[1024], float x, float y, int D, float rx, float ry,
-                output float cx[9], output float cy[9], output float hx[9], output float hy[9])
+                int Px, int Py, int Ox, int Oy,
+                output float cx[9], output float cy[9], output float hx[9], output float hy[9],
+                output float tx[9], output float ty[9])
 {
     int a = int(floor(x));
     int b = int(floor(y));
     float eb[4];
     for (int j = -1; j <= 2; j++) {
         float Yr = float(b) + float(j);
+        if (Px > 0)
+            Yr = float(pptbf_wrap(b + j, Py, Oy));
         eb[j + 1] = 0.0;
         if (ry != 0.0)
             eb[j + 1] = (pptbf_nu(perm, 3, pptbf_u32(Yr + 10.0)) * ry) * 0.5;
     }
     for (int j = -1; j <= 1; j++) {
         float Yr = float(b) + float(j);
-        float o = float(pptbf_urem(int(Yr), D)) / float(D);
+        float Yu = Yr;
+        float o;
+        if (Px > 0) {
+            Yr = float(pptbf_wrap(b + j, Py, Oy));
+            o = float(pptbf_wrap(int(Yr), D, 0)) / float(D);
+        } else {
+            o = float(pptbf_urem(int(Yr), D)) / float(D);
+        }
         int sy0 = pptbf_u32(Yr + 10.0);
         float eB = eb[j + 1], eT = eb[j + 2];
         float hy_ = 0.5 * ((eT + 1.0) - eB);
@@ -74,14 +113,22 @@ void pptbf_pave(int perm[1024], float x, float y, int D, float rx, float ry,
         float el[4];
         for (int i = -1; i <= 2; i++) {
             float Xc = float(a) + float(i);
+            if (Px > 0)
+                Xc = float(pptbf_wrap(a + i, Px, Ox));
             el[i + 1] = 0.0;
             if (rx != 0.0)
                 el[i + 1] = (pptbf_nu(perm, pptbf_u32(Xc + 5.0), sy0) * rx) * 0.5;
         }
         for (int i = -1; i <= 1; i++) {
             float Xc = float(a) + float(i);
-            float eL = el[i + 1], eR = el[i + 2];
             int n = 3 * (j + 1) + (i + 1);
+            if (Px > 0) {
+                float Xw = float(pptbf_wrap(a + i, Px, Ox));
+                tx[n] = Xc - Xw;
+                ty[n] = Yu - Yr;
+                Xc = Xw;
+            }
+            float eL = el[i + 1], eR = el[i + 2];
             hx[n] = 0.5 * ((eR + 1.0) - eL);
             hy[n] = hy_;
             cx[n] = ((Xc + o) + eL) + hx[n];
@@ -90,9 +137,18 @@ void pptbf_pave(int perm[1024], float x, float y, int D, float rx, float ry,
     }
 }
 
+// The non-periodic pave (tests/osl/pptbf_rng_test.osl calls it so).
+void pptbf_pave(int perm[1024], float x, float y, int D, float rx, float ry,
+                output float cx[9], output float cy[9], output float hx[9], output float hy[9])
+{
+    float tx[9], ty[9];
+    pptbf_pave(perm, x, y, D, rx, ry, 0, 0, 0, 0, cx, cy, hx, hy, tx, ty);
+}
+
 // §4.2.2 paved (CROSS), N (here NX) in {2, 3}.
-void pptbf_paved(float x, float y, int NX,
-                 output float cx[9], output float cy[9], output float hx[9], output float hy[9])
+void pptbf_paved(float x, float y, int NX, int Px, int Py, int Ox, int Oy,
+                 output float cx[9], output float cy[9], output float hx[9], output float hy[9],
+                 output float tx[9], output float ty[9])
 {
     int a = int(floor(x));
     int b = int(floor(y));
@@ -105,6 +161,7 @@ void pptbf_paved(float x, float y, int NX,
     float NX2 = float(NX) * 0.5;
     float hl = NX2 / fM;      // long half-size
     float hs = 0.5 / fM;     // short half-size
+    float sh_;
     int horiz = (qy <= qx && qx <= qy + NX - 1) || (qy - M <= qx && qx <= qy + NX - 1 - M);
     if (horiz) {
         int ryy = qy;
@@ -112,14 +169,14 @@ void pptbf_paved(float x, float y, int NX,
         float Rx = float(rxx), Ry = float(ryy);
         for (int i = 0; i < 3; i++) {
             float t = float(i - 1);
-            cx[3 * i] = fa + ((Rx + t) + NX2) / fM;
-            cy[3 * i] = fb + ((Ry + t) + 0.5) / fM;
+            cx[3 * i] = pptbf_cellc(fa, ((Rx + t) + NX2), fM, a, Px, Ox, sh_); tx[3 * i] = sh_;
+            cy[3 * i] = pptbf_cellc(fb, ((Ry + t) + 0.5), fM, b, Py, Oy, sh_); ty[3 * i] = sh_;
             hx[3 * i] = hl; hy[3 * i] = hs;
-            cx[3 * i + 1] = fa + ((Rx + float(i - 2)) + 0.5) / fM;
-            cy[3 * i + 1] = fb + ((Ry + t) + NX2) / fM;
+            cx[3 * i + 1] = pptbf_cellc(fa, ((Rx + float(i - 2)) + 0.5), fM, a, Px, Ox, sh_); tx[3 * i + 1] = sh_;
+            cy[3 * i + 1] = pptbf_cellc(fb, ((Ry + t) + NX2), fM, b, Py, Oy, sh_); ty[3 * i + 1] = sh_;
             hx[3 * i + 1] = hs; hy[3 * i + 1] = hl;
-            cx[3 * i + 2] = fa + (((Rx + t) + float(NX)) + 0.5) / fM;
-            cy[3 * i + 2] = fb + ((Ry + float(i)) - NX2) / fM;
+            cx[3 * i + 2] = pptbf_cellc(fa, (((Rx + t) + float(NX)) + 0.5), fM, a, Px, Ox, sh_); tx[3 * i + 2] = sh_;
+            cy[3 * i + 2] = pptbf_cellc(fb, ((Ry + float(i)) - NX2), fM, b, Py, Oy, sh_); ty[3 * i + 2] = sh_;
             hx[3 * i + 2] = hs; hy[3 * i + 2] = hl;
         }
     } else {
@@ -128,32 +185,34 @@ void pptbf_paved(float x, float y, int NX,
         float Rx = float(rxx), Ry = float(ryy);
         for (int i = 0; i < 3; i++) {
             float t = float(i - 1);
-            cx[3 * i] = fa + ((Rx + t) + 0.5) / fM;
-            cy[3 * i] = fb + ((Ry + t) + NX2) / fM;
+            cx[3 * i] = pptbf_cellc(fa, ((Rx + t) + 0.5), fM, a, Px, Ox, sh_); tx[3 * i] = sh_;
+            cy[3 * i] = pptbf_cellc(fb, ((Ry + t) + NX2), fM, b, Py, Oy, sh_); ty[3 * i] = sh_;
             hx[3 * i] = hs; hy[3 * i] = hl;
-            cx[3 * i + 1] = fa + ((Rx + t) + NX2) / fM;
-            cy[3 * i + 1] = fb + ((Ry + float(i - 2)) + 0.5) / fM;
+            cx[3 * i + 1] = pptbf_cellc(fa, ((Rx + t) + NX2), fM, a, Px, Ox, sh_); tx[3 * i + 1] = sh_;
+            cy[3 * i + 1] = pptbf_cellc(fb, ((Ry + float(i - 2)) + 0.5), fM, b, Py, Oy, sh_); ty[3 * i + 1] = sh_;
             hx[3 * i + 1] = hl; hy[3 * i + 1] = hs;
-            cx[3 * i + 2] = fa + ((Rx + t) - NX2) / fM;
-            cy[3 * i + 2] = fb + (((Ry + t) + float(NX - 1)) + 0.5) / fM;
+            cx[3 * i + 2] = pptbf_cellc(fa, ((Rx + t) - NX2), fM, a, Px, Ox, sh_); tx[3 * i + 2] = sh_;
+            cy[3 * i + 2] = pptbf_cellc(fb, (((Ry + t) + float(NX - 1)) + 0.5), fM, b, Py, Oy, sh_); ty[3 * i + 2] = sh_;
             hx[3 * i + 2] = hl; hy[3 * i + 2] = hs;
         }
     }
 }
 
-// One cell of paveb: anchor (mx, my) in fifths, half-size d.
-void pptbf_paveb_cell(float fa, float fb, int mx, int my, float d, int n,
-                      output float cx[9], output float cy[9], output float hx[9], output float hy[9])
+// One cell of paveb: anchor (mx, my) in fifths, half-size d (the cells are placed by one
+// loop below, so that the periodic form is inlined once).
+void pptbf_paveb_cell(int mx, int my, float d, int n,
+                      output int ax[9], output int ay[9], output float hx[9], output float hy[9])
 {
-    cx[n] = (fa + float(mx) / 5.0) + d;
-    cy[n] = (fb + float(my) / 5.0) + d;
+    ax[n] = mx;
+    ay[n] = my;
     hx[n] = d;
     hy[n] = d;
 }
 
 // §4.2.3 paveb (BISQUARE).
-void pptbf_paveb(float x, float y,
-                 output float cx[9], output float cy[9], output float hx[9], output float hy[9])
+void pptbf_paveb(float x, float y, int Px, int Py, int Ox, int Oy,
+                 output float cx[9], output float cy[9], output float hx[9], output float hy[9],
+                 output float tx[9], output float ty[9])
 {
     int a = int(floor(x));
     int b = int(floor(y));
@@ -161,6 +220,7 @@ void pptbf_paveb(float x, float y,
     int qx = int((x - fa) * 5.0);
     int qy = int((y - fb) * 5.0);
     float dbig = 0.2, dsmall = 0.1;
+    int ax[9], ay[9];
     int found = 0;
     for (int i = 0; i < 3 && !found; i++) {
         for (int j = 0; j < 3 && !found; j++) {
@@ -168,15 +228,15 @@ void pptbf_paveb(float x, float y,
             int by = 1 - i + 2 * j;
             if (bx <= qx && qx <= bx + 1 && by <= qy && qy <= by + 1) {
                 found = 1;
-                pptbf_paveb_cell(fa, fb, bx - 3 + 0 + 1, by - 1 + 2 - 0, dbig, 0, cx, cy, hx, hy); // (0,1)
-                pptbf_paveb_cell(fa, fb, bx - 3 + 2 + 0, by - 1 + 0 - 1, dbig, 1, cx, cy, hx, hy); // (1,0)
-                pptbf_paveb_cell(fa, fb, bx - 3 + 2 + 1, by - 1 + 2 - 1, dbig, 2, cx, cy, hx, hy); // (1,1)
-                pptbf_paveb_cell(fa, fb, bx - 3 + 2 + 2, by - 1 + 4 - 1, dbig, 3, cx, cy, hx, hy); // (1,2)
-                pptbf_paveb_cell(fa, fb, bx - 3 + 4 + 1, by - 1 + 2 - 2, dbig, 4, cx, cy, hx, hy); // (2,1)
-                pptbf_paveb_cell(fa, fb, bx - 1, by, dsmall, 5, cx, cy, hx, hy);
-                pptbf_paveb_cell(fa, fb, bx, by + 2, dsmall, 6, cx, cy, hx, hy);
-                pptbf_paveb_cell(fa, fb, bx + 2, by + 1, dsmall, 7, cx, cy, hx, hy);
-                pptbf_paveb_cell(fa, fb, bx + 1, by - 1, dsmall, 8, cx, cy, hx, hy);
+                pptbf_paveb_cell(bx - 3 + 0 + 1, by - 1 + 2 - 0, dbig, 0, ax, ay, hx, hy); // (0,1)
+                pptbf_paveb_cell(bx - 3 + 2 + 0, by - 1 + 0 - 1, dbig, 1, ax, ay, hx, hy); // (1,0)
+                pptbf_paveb_cell(bx - 3 + 2 + 1, by - 1 + 2 - 1, dbig, 2, ax, ay, hx, hy); // (1,1)
+                pptbf_paveb_cell(bx - 3 + 2 + 2, by - 1 + 4 - 1, dbig, 3, ax, ay, hx, hy); // (1,2)
+                pptbf_paveb_cell(bx - 3 + 4 + 1, by - 1 + 2 - 2, dbig, 4, ax, ay, hx, hy); // (2,1)
+                pptbf_paveb_cell(bx - 1, by, dsmall, 5, ax, ay, hx, hy);
+                pptbf_paveb_cell(bx, by + 2, dsmall, 6, ax, ay, hx, hy);
+                pptbf_paveb_cell(bx + 2, by + 1, dsmall, 7, ax, ay, hx, hy);
+                pptbf_paveb_cell(bx + 1, by - 1, dsmall, 8, ax, ay, hx, hy);
             }
         }
     }
@@ -184,23 +244,31 @@ void pptbf_paveb(float x, float y,
         for (int j = 0; j < 2 && !found; j++) {
             if (qx == 2 * i + j && qy == 2 + 2 * j - i) {
                 found = 1;
-                pptbf_paveb_cell(fa, fb, qx, qy, dsmall, 0, cx, cy, hx, hy);
-                pptbf_paveb_cell(fa, fb, qx - 2, qy + 1, dsmall, 1, cx, cy, hx, hy);
-                pptbf_paveb_cell(fa, fb, qx + 1, qy + 2, dsmall, 2, cx, cy, hx, hy);
-                pptbf_paveb_cell(fa, fb, qx - 1, qy - 2, dsmall, 3, cx, cy, hx, hy);
-                pptbf_paveb_cell(fa, fb, qx + 2, qy - 1, dsmall, 4, cx, cy, hx, hy);
-                pptbf_paveb_cell(fa, fb, qx - 2, qy - 1, dbig, 5, cx, cy, hx, hy);
-                pptbf_paveb_cell(fa, fb, qx - 1, qy + 1, dbig, 6, cx, cy, hx, hy);
-                pptbf_paveb_cell(fa, fb, qx + 1, qy, dbig, 7, cx, cy, hx, hy);
-                pptbf_paveb_cell(fa, fb, qx, qy - 2, dbig, 8, cx, cy, hx, hy);
+                pptbf_paveb_cell(qx, qy, dsmall, 0, ax, ay, hx, hy);
+                pptbf_paveb_cell(qx - 2, qy + 1, dsmall, 1, ax, ay, hx, hy);
+                pptbf_paveb_cell(qx + 1, qy + 2, dsmall, 2, ax, ay, hx, hy);
+                pptbf_paveb_cell(qx - 1, qy - 2, dsmall, 3, ax, ay, hx, hy);
+                pptbf_paveb_cell(qx + 2, qy - 1, dsmall, 4, ax, ay, hx, hy);
+                pptbf_paveb_cell(qx - 2, qy - 1, dbig, 5, ax, ay, hx, hy);
+                pptbf_paveb_cell(qx - 1, qy + 1, dbig, 6, ax, ay, hx, hy);
+                pptbf_paveb_cell(qx + 1, qy, dbig, 7, ax, ay, hx, hy);
+                pptbf_paveb_cell(qx, qy - 2, dbig, 8, ax, ay, hx, hy);
             }
         }
+    }
+    for (int n = 0; n < 9; n++) {
+        float sx_, sy_;
+        cx[n] = pptbf_cellc(fa, float(ax[n]), 5.0, a, Px, Ox, sx_) + hx[n];
+        cy[n] = pptbf_cellc(fb, float(ay[n]), 5.0, b, Py, Oy, sy_) + hy[n];
+        tx[n] = sx_;
+        ty[n] = sy_;
     }
 }
 
 // §4.2.4 pavec (APAVEMENT). Tables indexed [qq*9 + n].
-void pptbf_pavec(float x, float y,
-                 output float cx[9], output float cy[9], output float hx[9], output float hy[9])
+void pptbf_pavec(float x, float y, int Px, int Py, int Ox, int Oy,
+                 output float cx[9], output float cy[9], output float hx[9], output float hy[9],
+                 output float tx[9], output float ty[9])
 {
     float SX[81] = {
         1.0, 1.5, 0.5, 1.0, 0.5, 0.5, 1.0, 0.5, 1.0,
@@ -262,22 +330,29 @@ void pptbf_pavec(float x, float y,
         float sx = SX[k] / 4.0, sy = SY[k] / 4.0;
         hx[n] = sx;
         hy[n] = sy;
-        cx[n] = (fa + OX[k] / 4.0) + sx;
-        cy[n] = (fb + OY[k] / 4.0) + sy;
+        float sx_, sy_;
+        cx[n] = pptbf_cellc(fa, OX[k], 4.0, a, Px, Ox, sx_) + sx;
+        cy[n] = pptbf_cellc(fb, OY[k], 4.0, b, Py, Oy, sy_) + sy;
+        tx[n] = sx_;
+        ty[n] = sy_;
     }
 }
 
+// Periodic (Px > 0): the canonical copies of the cells and their integer shifts (tx, ty)
+// (the cell seen from q is the canonical one translated by them); else tx, ty are not set.
 void pptbf_pavement(int perm[1024], float x, float y, int base, int D, int NX, float rx, float ry,
-                    output float cx[9], output float cy[9], output float hx[9], output float hy[9])
+                    int Px, int Py, int Ox, int Oy,
+                    output float cx[9], output float cy[9], output float hx[9], output float hy[9],
+                    output float tx[9], output float ty[9])
 {
     if (base == PPTBF_PAVE)
-        pptbf_pave(perm, x, y, D, rx, ry, cx, cy, hx, hy);
+        pptbf_pave(perm, x, y, D, rx, ry, Px, Py, Ox, Oy, cx, cy, hx, hy, tx, ty);
     else if (base == PPTBF_PAVED)
-        pptbf_paved(x, y, NX, cx, cy, hx, hy);
+        pptbf_paved(x, y, NX, Px, Py, Ox, Oy, cx, cy, hx, hy, tx, ty);
     else if (base == PPTBF_PAVEB)
-        pptbf_paveb(x, y, cx, cy, hx, hy);
+        pptbf_paveb(x, y, Px, Py, Ox, Oy, cx, cy, hx, hy, tx, ty);
     else
-        pptbf_pavec(x, y, cx, cy, hx, hy);
+        pptbf_pavec(x, y, Px, Py, Ox, Oy, cx, cy, hx, hy, tx, ty);
 }
 
 // Emit one point of a sub-cell (centre scx, scy; half-size w, w2) (§4.3). draws = 0: the
@@ -305,21 +380,21 @@ void pptbf_emit(output int sh, output int sl, int draws, float scx, float scy, f
     }
 }
 
-// §4.3 PP_pointset: sub-division and jitter of the 9 cells, points appended from index n.
-void pptbf_pointset(int perm[1024], float cx[9], float cy[9], float hx[9], float hy[9], float psi,
-                    int draws,
-                    output float px[36], output float py[36], output float qcx[36],
-                    output float qcy[36], output float qhx[36], output float qhy[36],
-                    output int n)
+// §4.3 PP_pointset of one cell (centre chx, chy; half-size hhx, hhy) of the 9: its points
+// are appended from index n.
+void pptbf_pointset_cell(int perm[1024], float chx, float chy, float hhx, float hhy, float psi,
+                         int draws,
+                         output float px[36], output float py[36], output float qcx[36],
+                         output float qcy[36], output float qhx[36], output float qhy[36],
+                         output int n)
 {
-    for (int k = 0; k < 9; k++) {
+    {
         int sh = 0, sl = 0;
         float zeta = 1.0;      // psi = 0: zeta < psi is false for every zeta >= 0
         if (psi > 0.0 || draws) {
-            pptbf_seed(perm, int(floor(15.0 * cx[k])) + 10, int(floor(10.0 * cy[k])) + 3, sh, sl);
+            pptbf_seed(perm, int(floor(15.0 * chx)) + 10, int(floor(10.0 * chy)) + 3, sh, sl);
             zeta = 0.5 * pptbf_next(sh, sl) + 0.5;
         }
-        float chx = cx[k], chy = cy[k], hhx = hx[k], hhy = hy[k];
         float dh = fabs(hhx - hhy);
         float Lx = chx - hhx;
         float By = chy - hhy;
@@ -429,29 +504,65 @@ void pptbf_relax_append(float gx_in[36], float gy_in[36], float gcx[36], float g
     }
 }
 
+// Periodic mode: the points n0..n-1 belong to a cell of integer shift (tx, ty).
+void pptbf_shift_range(int n0, int n, float tx, float ty, output float sx[36], output float sy[36])
+{
+    for (int i = n0; i < n; i++) {
+        sx[PPTBF_IX(i, 36)] = tx;
+        sy[PPTBF_IX(i, 36)] = ty;
+    }
+}
+
 // §4.1-§4.5: the point list around q (before the jitter blend is applied by the caller).
+// Periodic (Px > 0): the points of the canonical cells, and each point's integer shift
+// (sx, sy) into the frame of q (addon/core/pointprocess.py, _build_periodic).
 void pptbf_points(int perm[1024], int tt, float jitter, float qx, float qy,
+                  int Px, int Py, int Ox, int Oy,
                   output float px[36], output float py[36], output float qcx[36],
                   output float qcy[36], output float qhx[36], output float qhy[36],
-                  output int n)
+                  output float sx[36], output float sy[36], output int n)
 {
     int base, D, NX, nrelax;
     float psi, rx, ry;
     pptbf_tiling_info(tt, base, psi, D, NX, nrelax, rx, ry);
-    float cx[9], cy[9], hx[9], hy[9];
-    pptbf_pavement(perm, qx, qy, base, D, NX, rx, ry, cx, cy, hx, hy);
+    float cx[9], cy[9], hx[9], hy[9], tx[9], ty[9];
+    pptbf_pavement(perm, qx, qy, base, D, NX, rx, ry, Px, Py, Ox, Oy, cx, cy, hx, hy, tx, ty);
     n = 0;
     if (nrelax == 0) {
-        pptbf_pointset(perm, cx, cy, hx, hy, psi, jitter != 0.0, px, py, qcx, qcy, qhx, qhy, n);
+        for (int k = 0; k < 9; k++) {
+            int n0 = n;
+            pptbf_pointset_cell(perm, cx[k], cy[k], hx[k], hy[k], psi, jitter != 0.0,
+                                px, py, qcx, qcy, qhx, qhy, n);
+            if (Px > 0)
+                pptbf_shift_range(n0, n, tx[k], ty[k], sx, sy);
+        }
     } else {
         for (int k = 0; k < 9; k++) {
-            float ccx[9], ccy[9], chx[9], chy[9];
-            pptbf_pavement(perm, cx[k], cy[k], base, D, NX, rx, ry, ccx, ccy, chx, chy);
+            float ccx[9], ccy[9], chx[9], chy[9], ctx[9], cty[9];
+            pptbf_pavement(perm, cx[k], cy[k], base, D, NX, rx, ry, Px, Py, Ox, Oy,
+                           ccx, ccy, chx, chy, ctx, cty);
             float gx[36], gy[36], gcx[36], gcy[36], ghx[36], ghy[36];
             int m = 0;
-            pptbf_pointset(perm, ccx, ccy, chx, chy, psi, 1, gx, gy, gcx, gcy, ghx, ghy, m);
+            for (int kk = 0; kk < 9; kk++) {
+                int m0 = m;
+                pptbf_pointset_cell(perm, ccx[kk], ccy[kk], chx[kk], chy[kk], psi, 1,
+                                    gx, gy, gcx, gcy, ghx, ghy, m);
+                if (Px > 0) {
+                    // sub-cells' canonical copies -> the canonical frame of cell k
+                    for (int i = m0; i < m; i++) {
+                        int ii = PPTBF_IX(i, 36);
+                        gx[ii] = gx[ii] + ctx[kk];
+                        gcx[ii] = gcx[ii] + ctx[kk];
+                        gy[ii] = gy[ii] + cty[kk];
+                        gcy[ii] = gcy[ii] + cty[kk];
+                    }
+                }
+            }
+            int n0 = n;
             pptbf_relax_append(gx, gy, gcx, gcy, ghx, ghy, m, nrelax, cx[k], cy[k], hx[k], hy[k],
                                px, py, qcx, qcy, qhx, qhy, n);
+            if (Px > 0)
+                pptbf_shift_range(n0, n, tx[k], ty[k], sx, sy);
         }
     }
 }

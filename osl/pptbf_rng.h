@@ -121,6 +121,32 @@ float pptbf_cnoise2d(int perm[1024], float T[1024], float x_in, float y_in)
     return pptbf_mix(a0, a1, tx);
 }
 
+// Value noise of the periodic mode: the lattice indices are wrapped, o + ((i - o) mod L)
+// (evaluator._cnoise2d with wrap = (L, ox, oy)); the weights use the unwrapped fraction.
+int pptbf_wrap_l(int n, int p, int o)
+{
+    int m = (n - o) % p;
+    if (m < 0)
+        m += p;
+    return o + m;
+}
+
+float pptbf_cnoise2d_wrap(int perm[1024], float T[1024], float x_in, float y_in, int L, int ox,
+                          int oy)
+{
+    int i = int(floor(x_in));
+    float x = x_in - float(i);
+    int j = int(floor(y_in));
+    float y = y_in - float(j);
+    float tx = (x * x) * (3.0 - 2.0 * x);
+    float ty = (y * y) * (3.0 - 2.0 * y);
+    int i0 = pptbf_wrap_l(i, L, ox), i1 = pptbf_wrap_l(i + 1, L, ox);
+    int j0 = pptbf_wrap_l(j, L, oy), j1 = pptbf_wrap_l(j + 1, L, oy);
+    float a0 = pptbf_mix(pptbf_inoise(perm, T, i0, j0), pptbf_inoise(perm, T, i0, j1), ty);
+    float a1 = pptbf_mix(pptbf_inoise(perm, T, i1, j0), pptbf_inoise(perm, T, i1, j1), ty);
+    return pptbf_mix(a0, a1, tx);
+}
+
 // GLSL acos as Mesa evaluates it (§5.4.1): fixed polynomial, float32 constants.
 float pptbf_acos(float x)
 {

@@ -285,6 +285,20 @@ float pptbf_ray(float oax, float oay, float ux, float uy, float ax, float ay, fl
     return (ex * oay - ey * oax) / (ux * ey - uy * ex);
 }
 
+// 1 where the kernel's ray() is 0/0 (spec §9.5: NaN there, the pixel 0, docs/reference.md): a
+// zero-length edge AB, or u parallel to it with O on its line. OSL's x/0 = 0 would make it finite.
+int pptbf_ray_undefined(float oax, float oay, float ux, float uy, float ax, float ay, float bx,
+                        float by)
+{
+    float ex = bx - ax, ey = by - ay;
+    float l = sqrt(ex * ex + ey * ey);
+    if (l == 0.0)
+        return 1;
+    ex = ex / l;
+    ey = ey / l;
+    return ((ux * ey - uy * ex) == 0.0 && (ex * oay - ey * oax) == 0.0) ? 1 : 0;
+}
+
 float pptbf_len(float x, float y)
 {
     return sqrt(x * x + y * y);
@@ -530,6 +544,8 @@ float pptbf_cellular(float qx, float qy, float rho0, float arity, float lc, floa
     }
     // lambda_p with O - A = -(rho(theta0) cos theta0, rho(theta0) sin theta0) (§5.4.3).
     float lam_p = pptbf_ray(-(rh[0] * cw[0]), -(rh[0] * sw[0]), ux, uy, Sx, Sy, Ex, Ey);
+    int undef = (lc < 1.0) && pptbf_ray_undefined(-(rh[0] * cw[0]), -(rh[0] * sw[0]), ux, uy,
+                                                  Sx, Sy, Ex, Ey);
     float cv;
     if (lc == 0.0) {
         cv = 1.0 - rE / lam_p;
@@ -539,6 +555,7 @@ float pptbf_cellular(float qx, float qy, float rho0, float arity, float lc, floa
         if (towards_E) {
             float Npx = (Nx + Ex) / 2.0, Npy = (Ny + Ey) / 2.0;
             float ls = pptbf_ray(ox - Mx, oy - My, ux, uy, Mx, My, Npx, Npy);
+            undef = undef || pptbf_ray_undefined(ox - Mx, oy - My, ux, uy, Mx, My, Npx, Npy);
             Bsx = ux * ls + ox;
             Bsy = uy * ls + oy;
             float t = pptbf_len(Bsx - Mx, Bsy - My) / pptbf_len(Npx - Mx, Npy - My);
@@ -550,6 +567,7 @@ float pptbf_cellular(float qx, float qy, float rho0, float arity, float lc, floa
         } else {
             float Npx = (Nx + Sx) / 2.0, Npy = (Ny + Sy) / 2.0;
             float ls = pptbf_ray(ox - Npx, oy - Npy, ux, uy, Npx, Npy, Mx, My);
+            undef = undef || pptbf_ray_undefined(ox - Npx, oy - Npy, ux, uy, Npx, Npy, Mx, My);
             Bsx = ux * ls + ox;
             Bsy = uy * ls + oy;
             float t = pptbf_len(Bsx - Npx, Bsy - Npy) / pptbf_len(Mx - Npx, My - Npy);
@@ -568,6 +586,8 @@ float pptbf_cellular(float qx, float qy, float rho0, float arity, float lc, floa
         else
             cv = 1.0 - rE / dB;
     }
+    if (undef)
+        return -1.0;   // undefined: the caller makes the pixel 0
     if (cv < 0.0)
         cv = 0.0;
     else if (cv > 1.0)

@@ -291,16 +291,20 @@ def test_osl_node_sockets(vectors):
     inputs = [s.split(":") for s in vectors["inputs"]]
     outputs = [s.split(":") for s in vectors["outputs"]]
     names = [n for n, _ in inputs]
+    # periodic-mode inputs (docs/osl.md, "Periodic mode"): int, default 0 = not periodic
+    periodic = ["period_x", "period_y", "period_ox", "period_oy"] + [
+        f"noise_{k}{m}" for m in range(4) for k in ("l", "ox", "oy")]
     assert names == ["Vector"] + [p.name for p in schema.PARAMS] + [
-        "domain_scale", "shift_x", "shift_y"]
+        "domain_scale", "shift_x", "shift_y"] + periodic
     kinds = dict(inputs)
     for p in schema.PARAMS:
         want = "NodeSocketInt" if p.is_integer else "NodeSocketFloat"
         assert kinds[p.name] == want, p.name
+    assert all(kinds[n] == "NodeSocketInt" for n in periodic)
     assert [n for n, _ in outputs] == ["PPTBF", "Random", "OSLActive"]
     # socket defaults = the schema's defaults (file values), then domain 400, shift (10, 10)
     want = [float(F32(schema.defaults()[p.name])) for p in schema.PARAMS] + [400.0, 10.0, 10.0]
-    assert [float(F32(v)) for v in vectors["defaults"]] == want
+    assert [float(F32(v)) for v in vectors["defaults"]] == want + [0.0] * len(periodic)
 
 
 # --- against the authors' kernel ---------------------------------------------------------

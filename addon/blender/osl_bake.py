@@ -1,8 +1,11 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Bake the OSL PPTBF (``osl/pptbf.osl``) with Cycles into float32 arrays.
 
-Used by the tests (OSL against the oracle and the numpy evaluator) and the benchmarks.
-Everything happens in the current bpy session, in a temporary scene that is removed
+``bake_osl`` (one image per call) is used by the tests (OSL against the oracle and the
+numpy evaluator) and the benchmarks; ``OslEvaluator`` is the bake engine's evaluator
+(``core.evaluators.Evaluator``): one compiled shader and one scene for its life, one bake
+per batch of arbitrary points (``PointBaker``, docs/osl.md "Bake-engine evaluator").
+Everything happens in the current bpy session, in temporary scenes that are removed
 afterwards (the user's scenes are not touched).
 
 Pixel sampling. A Cycles bake evaluates each pixel once per sample at the position the
@@ -28,7 +31,10 @@ import numpy as np
 
 import bpy
 
-__all__ = ["bake_osl", "bake_script", "bake_voronoi", "prepare_osl_dir", "OSL_DIR", "PARAM_SOCKETS"]
+from ..core.evaluators import Evaluator
+
+__all__ = ["bake_osl", "bake_script", "bake_voronoi", "prepare_osl_dir", "OSL_DIR", "PARAM_SOCKETS",
+           "PointBaker", "OslEvaluator", "period_inputs", "domain_scale_for"]
 
 OSL_DIR = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "osl"))
 SHADER_FILE = "pptbf.osl"
@@ -276,6 +282,239 @@ def bake_osl(params, size, domain_scale, tables=None, shift=(10.0, 10.0), osl_di
     finally:
         if tables is not None:
             shutil.rmtree(folder, ignore_errors=True)
+
+
+# ------------------------------------------------------------------ the bake-engine evaluator
+
+def domain_scale_for(zoom, resolution) -> float:
+    """A float32 ``domain_scale`` d with fl(d / R) == zoom (the shader computes the zoom so).
+
+    d = zoom * R is tried first (exact for the engine's zooms fl(W / R) and the integer
+    zooms of seamless bakes), then its float32 neighbours.
+    """
+    z = np.float32(zoom)
+    r = np.float32(int(resolution))
+    d0 = np.float32(np.float64(z) * np.float64(r))
+    cands = [d0]
+    lo = hi = d0
+    for _ in range(8):
+        lo = np.nextafter(lo, np.float32(-np.inf))
+        hi = np.nextafter(hi, np.float32(np.inf))
+        cands += [lo, hi]
+    for d in cands:
+        if np.float32(d / r) == z:
+            return float(d)
+    raise ValueError(f"zoom {float(z)!r} is not reachable as domain_scale / {int(resolution)} in float32")
+
+
+def period_inputs(period) -> dict:
+    """Script-node inputs of the periodic mode for a ``periodic.Period`` (None: not periodic)."""
+    out = {"period_x": 0, "period_y": 0, "period_ox": 0, "period_oy": 0}
+    for m in range(4):
+        out.update({f"noise_l{m}": 0, f"noise_ox{m}": 0, f"noise_oy{m}": 0})
+    if period is None:
+        return out
+    out.update(period_x=int(period.px), period_y=int(period.py), period_ox=int(period.ox),
+               period_oy=int(period.oy))
+    for m, (L, nox, noy) in enumerate(period.noise or ()):
+        out.update({f"noise_l{m}": int(L), f"noise_ox{m}": int(nox), f"noise_oy{m}": int(noy)})
+    return out
+
+
+def _float_image(name, w, h):
+    img = bpy.data.images.new(name, w, h, alpha=True, float_buffer=True)
+    img.colorspace_settings.name = 'Non-Color'
+    img.alpha_mode = 'CHANNEL_PACKED'      # colours are data: never (un)premultiplied
+    return img
+
+
+class PointBaker:
+    """One temporary scene whose bake evaluates a shader at arbitrary points.
+
+    ``build(node_tree, vector_socket) -> colour socket``: the material. The points'
+    (u, v) go into a float32 coordinate image (Non-Color, channel-packed alpha) sampled
+    with 'Closest' interpolation by the bake's own pixel positions, so that bake pixel k
+    receives exactly the float32 (u_k, v_k) of point k on its Vector socket. The scene,
+    plane and material live until ``close()``; the two images are re-made only when the
+    batch shape changes.
+    """
+
+    WIDTH = 1024          # image width of big batches (rows of WIDTH points)
+
+    def __init__(self, build, tag="PPTBF_points"):
+        self.tag = tag
+        self._blocks = []
+        self._images = None
+        self.scene = scene = bpy.data.scenes.new(tag)
+        scene.render.engine = 'CYCLES'
+        cyc = scene.cycles
+        cyc.device = 'CPU'
+        cyc.shading_system = True          # OSL
+        cyc.samples = 1
+        cyc.use_adaptive_sampling = False
+        cyc.use_denoising = False
+        cyc.filter_width = 0.01
+        cyc.seed = 0
+        cyc.use_animated_seed = False
+        scene.render.bake.margin = 0
+        scene.render.bake.use_clear = True
+        scene.render.bake.target = 'IMAGE_TEXTURES'
+        me = _plane(tag)
+        self._blocks.append((bpy.data.meshes, me))
+        self.object = ob = bpy.data.objects.new(tag, me)
+        self._blocks.insert(0, (bpy.data.objects, ob))
+        scene.collection.objects.link(ob)
+        self.material = mat = bpy.data.materials.new(tag)
+        self._blocks.append((bpy.data.materials, mat))
+        mat.use_nodes = True
+        me.materials.append(mat)
+        nt = mat.node_tree
+        for n in list(nt.nodes):
+            nt.nodes.remove(n)
+        out = nt.nodes.new('ShaderNodeOutputMaterial')
+        emit = nt.nodes.new('ShaderNodeEmission')
+        emit.inputs['Strength'].default_value = 1.0
+        self.coords = nt.nodes.new('ShaderNodeTexImage')
+        self.coords.interpolation = 'Closest'
+        self.coords.extension = 'EXTEND'
+        nt.links.new(build(nt, self.coords.outputs['Color']), emit.inputs['Color'])
+        nt.links.new(emit.outputs[0], out.inputs['Surface'])
+        self.target = nt.nodes.new('ShaderNodeTexImage')
+        self.target.select = True
+        nt.nodes.active = self.target
+
+    def _shape(self, n):
+        w = min(self.WIDTH, n)
+        h = -(-n // w)
+        if self._images is None or self._images[0] != (w, h):
+            self._drop_images()
+            src = _float_image(self.tag + "_uv", w, h)
+            dst = _float_image(self.tag + "_out", w, h)
+            self._images = ((w, h), src, dst)
+            self.coords.image = src
+            self.target.image = dst
+        return self._images
+
+    def _drop_images(self):
+        if self._images is not None:
+            for img in self._images[1:]:
+                bpy.data.images.remove(img)
+            self._images = None
+
+    def bake(self, u, v):
+        """float32 (n, 3): the baked colour at the n points (u, v) (flattened)."""
+        u = np.ascontiguousarray(u, dtype=np.float32).reshape(-1)
+        v = np.ascontiguousarray(v, dtype=np.float32).reshape(-1)
+        n = u.size
+        if n == 0:
+            return np.zeros((0, 3), np.float32)
+        (w, h), src, dst = self._shape(n)
+        buf = np.zeros((w * h, 4), np.float32)
+        buf[:n, 0] = u
+        buf[:n, 1] = v
+        buf[:, 3] = 1.0
+        src.pixels.foreach_set(buf.reshape(-1))
+        src.update()
+        del buf
+        scene, ob = self.scene, self.object
+        view_layer = scene.view_layers[0]
+        view_layer.objects.active = ob
+        ob.select_set(True, view_layer=view_layer)
+        with bpy.context.temp_override(scene=scene, view_layer=view_layer, active_object=ob,
+                                       object=ob, selected_objects=[ob],
+                                       selected_editable_objects=[ob]):
+            res = bpy.ops.object.bake(type='EMIT', margin=0, use_clear=True)
+        if 'FINISHED' not in res:
+            raise RuntimeError(f"Cycles bake failed: {res}")
+        out = np.empty(w * h * 4, np.float32)
+        dst.pixels.foreach_get(out)
+        return np.ascontiguousarray(out.reshape(-1, 4)[:n, :3])
+
+    def close(self):
+        self._drop_images()
+        for coll, block in self._blocks:
+            try:
+                coll.remove(block)
+            except ReferenceError:      # already gone (e.g. the file was reset)
+                pass
+        self._blocks = []
+        if self.scene is not None:
+            try:
+                bpy.data.scenes.remove(self.scene)
+            except ReferenceError:
+                pass
+            self.scene = None
+
+
+def _script_builder(osl_path, inputs, outputs):
+    """``build`` for ``PointBaker``: the compiled script node, ``outputs`` -> R, G, B."""
+    def build(nt, vector):
+        script = nt.nodes.new('ShaderNodeScript')
+        _compile_script_node(script, os.fspath(osl_path))
+        for name, value in inputs.items():
+            sock = script.inputs[name]
+            sock.default_value = int(value) if sock.bl_idname == 'NodeSocketInt' else float(value)
+        nt.links.new(vector, script.inputs['Vector'])
+        comb = nt.nodes.new('ShaderNodeCombineXYZ')
+        for c, name in enumerate(outputs):
+            nt.links.new(script.outputs[name], comb.inputs[c])
+        return comb.outputs[0]
+    return build
+
+
+class OslEvaluator(Evaluator):
+    """The OSL PPTBF baked by Cycles in this Blender (``core.evaluators.Evaluator``).
+
+    The shader is compiled once (with ``tables`` compiled in when given) into ONE
+    temporary scene kept until ``close()``; every ``points`` call is one bake of an image
+    whose pixels are the points (see ``PointBaker``). ``band_pixels``: the per-bake fixed
+    cost (scene sync, OSL optimisation and JIT of the specialised shader, ~0.2-0.4 s) is
+    amortised over 2^21 points (about 10 % of the CPU time left to it) while the two
+    images stay at 32 MB each (docs/osl.md, "Bake-engine evaluator").
+    """
+
+    name = "osl"
+    band_pixels = 1 << 21
+
+    def __init__(self, params, zoom, tables=None, period=None, shift=(10.0, 10.0), osl_dir=None):
+        super().__init__(params, zoom, tables, period, shift)
+        self._folder = prepare_osl_dir(tables, osl_dir)
+        self._own_folder = tables is not None
+        self._baker = None
+        try:
+            inputs = {name: params[name] for name in PARAM_SOCKETS}
+            inputs.update(domain_scale=domain_scale_for(self.zoom, params["resolution"]),
+                          shift_x=self.shift[0], shift_y=self.shift[1])
+            if period is not None:          # (the defaults mean "not periodic")
+                inputs.update(period_inputs(period))
+            self._baker = PointBaker(_script_builder(os.path.join(self._folder, SHADER_FILE),
+                                                     inputs, ("PPTBF", "Random")), "PPTBF_eval")
+        except Exception:
+            self.close()
+            raise
+
+    def points(self, u, v):
+        if self._baker is None:
+            raise RuntimeError("OSL evaluator is closed")
+        u = np.asarray(u, dtype=np.float32)
+        v = np.asarray(v, dtype=np.float32)
+        shape = np.broadcast(u, v).shape
+        u, v = np.broadcast_to(u, shape), np.broadcast_to(v, shape)
+        out = np.empty(shape + (2,), np.float32).reshape(-1, 2)
+        uf, vf = u.reshape(-1), v.reshape(-1)
+        step = self.band_pixels
+        for s in range(0, uf.size, step):
+            out[s:s + step] = self._baker.bake(uf[s:s + step], vf[s:s + step])[:, :2]
+        out = out.reshape(shape + (2,))
+        return np.ascontiguousarray(out[..., 0]), np.ascontiguousarray(out[..., 1])
+
+    def close(self):
+        if self._baker is not None:
+            self._baker.close()
+            self._baker = None
+        if self._own_folder and self._folder:
+            shutil.rmtree(self._folder, ignore_errors=True)
+            self._folder = None
 
 
 def main(argv=None) -> int:
