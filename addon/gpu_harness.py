@@ -6,7 +6,9 @@ GLSL library ``glsl/pptbf_lib.glsl`` through the compute entry point
 ``glsl/pptbf_harness.comp`` in a standalone OpenGL 4.3+ context (EGL first, so
 that it works headless, e.g. on Mesa llvmpipe) and returns
 ``dict(pptbf=..., random=...)``: float32 arrays (size, size), ``[j, i]`` = the
-value at ``(u, v) = (i/size, j/size)``.
+value at ``(u, v) = (i/size, j/size)``. ``HarnessEvaluator`` is the same as a bake-engine
+evaluator (``core.evaluators.Evaluator``: bands at a pixel offset, arbitrary points, the
+periodic mode).
 
 moderngl is imported lazily (the rest of the add-on does not need it); one
 context, one program per source and one pair of table textures per table set
@@ -21,8 +23,10 @@ import threading
 
 import numpy as np
 
+from .core.evaluators import Evaluator
+
 __all__ = ["GLSL_DIR", "assemble", "render_glsl", "context", "compute_program", "gl_info",
-           "HarnessError"]
+           "HarnessError", "HarnessEvaluator"]
 
 GLSL_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "glsl")
 LIB_FILE = "pptbf_lib.glsl"
@@ -146,6 +150,123 @@ def _default_tables():
     return project_tables()
 
 
+class HarnessEvaluator(Evaluator):
+    """The GLSL library as a bake-engine evaluator (``core.evaluators.Evaluator``) on the
+    standalone context: one program per specialisation (compiled once per process, shared by
+    ``grid`` and ``points``), the table buffers cached per table set.
+
+    ``grid`` = one dispatch per at most :data:`BAND_PIXELS` pixels into a band image, read
+    back; ``points`` = the same program in points mode (coordinates from a storage buffer).
+    ``period`` (a ``periodic.Period``) builds the library with ``PPTBF_PERIODIC 1``.
+    ``precise`` / ``specialize`` / ``defines``: as :func:`render_glsl`.
+    """
+
+    name = "glsl"
+    band_pixels = BAND_PIXELS
+
+    def __init__(self, params, zoom, tables=None, period=None, shift=(10.0, 10.0),
+                 precise: bool = True, specialize: bool = True, defines: dict | None = None):
+        from .core.glsl_params import SLOTS, pack, spec_defines
+        super().__init__(params, zoom, tables, period, shift)
+        block = pack(params, self.zoom, self.shift, period)
+        self._params = block[:4 * SLOTS]
+        self._period = block[4 * SLOTS:]
+        defs = {} if precise else {"PPTBF_PRECISE": ""}
+        if specialize:
+            defs.update(spec_defines(params))
+        if period is not None:
+            defs["PPTBF_PERIODIC"] = "1"
+        defs.update(defines or {})
+        self._textures = "PPTBF_TABLES_TEXTURE" in defs
+        self._tabs = _default_tables() if tables is None else tables
+        self._prog = compute_program(harness_source(defs))
+
+    def _bind(self, size, offset, count):
+        """Tables and uniforms of this evaluator (the program may be shared with others)."""
+        prog = self._prog
+        if self._textures:
+            for loc, tex in enumerate(_table_textures(self._tabs)):
+                tex.use(location=loc)
+        else:
+            for loc, buf in enumerate(_table_buffers(self._tabs)):
+                buf.bind_to_storage_buffer(loc)
+        _set(prog, "uParams", self._params)
+        _set(prog, "uPeriod", self._period)
+        for name, value in (("uSize", (size, size)), ("uOffset", (offset, offset)),
+                            ("uPoints", count), ("uOrigin", (0, 0))):
+            if name in prog:   # unused uniforms are optimised away
+                prog[name].value = value
+
+    def grid(self, size: int, j0: int, j1: int, offset: float = 0.0):
+        size, j0, j1 = int(size), int(j0), int(j1)
+        if size < 1 or not 0 <= j0 <= j1 <= size:
+            raise ValueError(f"bad grid rows {j0}..{j1} of size {size}")
+        value = np.empty((j1 - j0, size), np.float32)
+        random = np.empty((j1 - j0, size), np.float32)
+        if j1 == j0:
+            return value, random
+        rows = min(j1 - j0, max(8, (BAND_PIXELS // size) // 8 * 8))
+        with _lock:
+            ctx = context()
+            self._bind(size, float(np.float32(offset)), 0)
+            out_v = ctx.texture((size, rows), 1, dtype="f4")
+            out_r = ctx.texture((size, rows), 1, dtype="f4")
+            try:
+                out_v.bind_to_image(0, read=False, write=True)
+                out_r.bind_to_image(1, read=False, write=True)
+                for y0 in range(j0, j1, rows):
+                    h = min(rows, j1 - y0)
+                    self._prog["uOrigin"].value = (0, y0)
+                    self._prog.run((size + 7) // 8, (h + 7) // 8, 1)
+                    ctx.memory_barrier()
+                    value[y0 - j0:y0 - j0 + h] = _rows(out_v, size, h)
+                    random[y0 - j0:y0 - j0 + h] = _rows(out_r, size, h)
+            finally:
+                out_v.release()
+                out_r.release()
+        return value, random
+
+    def points(self, u, v):
+        u = np.asarray(u, dtype=np.float32)
+        v = np.asarray(v, dtype=np.float32)
+        if u.shape != v.shape:
+            raise ValueError(f"points: u and v shapes differ ({u.shape}, {v.shape})")
+        uv = np.ascontiguousarray(np.stack([u.ravel(), v.ravel()], axis=1))
+        out = np.empty_like(uv)
+        with _lock:
+            ctx = context()
+            for s0 in range(0, len(uv), BAND_PIXELS):
+                chunk = uv[s0:s0 + BAND_PIXELS]
+                n = len(chunk)
+                self._bind(1, 0.0, n)
+                coords = ctx.buffer(chunk.tobytes())
+                res = ctx.buffer(reserve=chunk.nbytes)
+                try:
+                    coords.bind_to_storage_buffer(2)
+                    res.bind_to_storage_buffer(3)
+                    self._prog.run((n + 63) // 64, 1, 1)
+                    ctx.memory_barrier()
+                    out[s0:s0 + n] = np.frombuffer(res.read(), np.float32).reshape(n, 2)
+                finally:
+                    coords.release()
+                    res.release()
+        return out[:, 0].reshape(u.shape).copy(), out[:, 1].reshape(u.shape).copy()
+
+
+def _set(prog, name, values):
+    """Write float32 ``values`` to the vec4 array uniform ``name`` (trailing unused vec4s may
+    be optimised away; an absent uniform is skipped)."""
+    if name in prog and len(values):
+        arr = prog[name]
+        arr.write(np.asarray(values, np.float32)[:4 * arr.array_length].tobytes())
+
+
+def _rows(tex, width, h):
+    """The first h rows of an r32f band image."""
+    data = np.frombuffer(tex.read(), dtype=np.float32)
+    return data.reshape(-1, width)[:h]
+
+
 def render_glsl(params: dict, size: int, domain: str = "uv", tables=None, shift=(10.0, 10.0),
                 precise: bool = True, specialize: bool = True, defines: dict | None = None) -> dict:
     """Evaluate the PPTBF on a size x size grid with the GLSL library.
@@ -161,49 +282,12 @@ def render_glsl(params: dict, size: int, domain: str = "uv", tables=None, shift=
     ``params`` (``glsl_params.spec_defines``: same function, less code, ~2x faster on llvmpipe;
     one program per class, cached); False: the generic build. ``defines``: extra ``#define``s.
     """
-    from .core.glsl_params import pack, spec_defines, zoom_for
+    from .core.glsl_params import zoom_for
 
     size = int(size)
     if size < 1:
         raise ValueError("size must be >= 1")
-    zoom = zoom_for(params, size, domain)
-    block = pack(params, zoom, shift)
-    tables = _default_tables() if tables is None else tables
-    defs = {} if precise else {"PPTBF_PRECISE": ""}
-    if specialize:
-        defs.update(spec_defines(params))
-    defs.update(defines or {})
-    with _lock:
-        ctx = context()
-        prog = compute_program(harness_source(defs))
-        if "PPTBF_TABLES_TEXTURE" in defs:
-            perm_tex, noise_tex = _table_textures(tables)
-            perm_tex.use(location=0)
-            noise_tex.use(location=1)
-        else:
-            perm_buf, noise_buf = _table_buffers(tables)
-            perm_buf.bind_to_storage_buffer(0)
-            noise_buf.bind_to_storage_buffer(1)
-        out_v = ctx.texture((size, size), 1, dtype="f4")
-        out_r = ctx.texture((size, size), 1, dtype="f4")
-        try:
-            out_v.bind_to_image(0, read=False, write=True)
-            out_r.bind_to_image(1, read=False, write=True)
-            if "uParams" in prog:   # unused trailing vec4s may be optimised away
-                uparams = prog["uParams"]
-                uparams.write(block[:4 * uparams.array_length].tobytes())
-            prog["uSize"].value = (size, size)
-            rows = max(8, (BAND_PIXELS // size) // 8 * 8)
-            gx = (size + 7) // 8
-            for y0 in range(0, size, rows):
-                h = min(rows, size - y0)
-                prog["uOrigin"].value = (0, y0)
-                prog.run(gx, (h + 7) // 8, 1)
-                ctx.finish()
-            ctx.memory_barrier()
-            v = np.frombuffer(out_v.read(), dtype=np.float32).reshape(size, size).copy()
-            r = np.frombuffer(out_r.read(), dtype=np.float32).reshape(size, size).copy()
-        finally:
-            out_v.release()
-            out_r.release()
+    ev = HarnessEvaluator(params, zoom_for(params, size, domain), tables, None, shift,
+                          precise=precise, specialize=specialize, defines=defines)
+    v, r = ev.grid(size, 0, size, 0.0)
     return {"pptbf": v, "random": r}

@@ -12,6 +12,11 @@
  *   image           pptbf_out        RG32F, write-only: (value, random) of one band of rows
  *   push constants  pptbf_origin (ivec2, first pixel of the band), pptbf_size (ivec2, W x H),
  *                   pptbf_offset (vec2, pixel offset: 0 = the kernel's i/W, 0.5 = pixel centres)
+ * Variants (#defines; their extra resources: glsl_params.blender_resources):
+ *   PPTBF_POINTS    points mode: sampler pptbf_coords (FLOAT_2D RG32F), the (u, v) of a band of
+ *                   points laid out as a pptbf_size image; texel (i, j) -> pptbf_out (i, j)
+ *   PPTBF_PERIODIC  1: the periodic mode; uniform buffer pptbf_period (PptbfPeriod {vec4
+ *                   q0..q4}): slots 8 - 12 of glsl_params.pack(..., period)
  * The block does not go in push constants: it fills Blender's 128-byte limit by itself.
  * Blender's Python API uploads float textures only, hence R32F for the permutation.
  */
@@ -35,12 +40,20 @@ void main()
   if (g.x >= pptbf_size.x || g.y >= pptbf_size.y) {
     return;
   }
+#ifdef PPTBF_POINTS
+  vec2 uv = texelFetch(pptbf_coords, local, 0).rg;
+#else
   /* (i + 0) / W is bitwise the kernel's i / W; (i + 0.5) / W the numpy preview's centres. */
   vec2 uv = vec2((float(g.x) + pptbf_offset.x) / float(pptbf_size.x),
                  (float(g.y) + pptbf_offset.y) / float(pptbf_size.y));
+#endif
   PptbfParams P = pptbf_params_unpack(pptbf_block.p0, pptbf_block.p1, pptbf_block.p2,
                                       pptbf_block.p3, pptbf_block.p4, pptbf_block.p5,
                                       pptbf_block.p6, pptbf_block.p7);
+#if PPTBF_PERIODIC
+  pptbf_period_unpack(P, pptbf_period.q0, pptbf_period.q1, pptbf_period.q2, pptbf_period.q3,
+                      pptbf_period.q4);
+#endif
   float value;
   float random;
   pptbf_eval(uv, P, value, random);

@@ -60,6 +60,22 @@
 #ifndef PPTBF_SPEC_TILING
 #define PPTBF_SPEC_TILING -1
 #endif
+/* PPTBF_PERIODIC 1: the periodic (seamless) mode of addon/core/periodic.py -- every hash input is
+ * taken from the canonical copy of its cell (pavement cells, point seeds, value-noise lattice),
+ * the geometry stays unwrapped. The period arrives in P.per / P.nz (pptbf_period_unpack). 0 (the
+ * default): none of that code is compiled, the library is the reference function. */
+#ifndef PPTBF_PERIODIC
+#define PPTBF_PERIODIC 0
+#endif
+#if PPTBF_PERIODIC
+#define PPTBF_PER_PARAM , ivec4 per  /* extra parameter of the pavements: the lattice period */
+#define PPTBF_PER_ARG , T.per
+#define PPTBF_HASHED(S, k, p) (S).sp[k] /* the position a point's seeds hash (canonical copy) */
+#else
+#define PPTBF_PER_PARAM
+#define PPTBF_PER_ARG
+#define PPTBF_HASHED(S, k, p) p
+#endif
 #ifndef PPTBF_SPEC_RELAX
 #define PPTBF_SPEC_RELAX 1
 #endif
@@ -119,6 +135,10 @@ struct PptbfParams {
   float kappa;
   float theta;   /* radians */
   vec2 shift;
+#if PPTBF_PERIODIC
+  ivec4 per;     /* domain lattice period px, py and canonical origin ox, oy */
+  ivec3 nz[4];   /* per turbulence octave: value-noise lattice period L (0: not wrapped), ox, oy */
+#endif
 };
 
 /* The packed layout (8 vec4 = 128 bytes; the same in a UBO (std140), a push-constant block or
@@ -158,6 +178,28 @@ PptbfParams pptbf_params_unpack(vec4 s0, vec4 s1, vec4 s2, vec4 s3, vec4 s4, vec
   P.shift = s7.xy;
   return P;
 }
+
+#if PPTBF_PERIODIC
+/* The period slots 8 - 12 after the 128-byte block (glsl_params.pack(..., period)):
+ * s8 = (px, py, ox, oy), s9 + m = (L, ox, oy, 0) of turbulence octave m. */
+void pptbf_period_unpack(inout PptbfParams P, vec4 s8, vec4 s9, vec4 s10, vec4 s11, vec4 s12)
+{
+  P.per = ivec4(s8);
+  P.nz[0] = ivec3(s9.xyz);
+  P.nz[1] = ivec3(s10.xyz);
+  P.nz[2] = ivec3(s11.xyz);
+  P.nz[3] = ivec3(s12.xyz);
+}
+
+/* o + ((n - o) mod p), p >= 1 (periodic.wrap): % only on non-negative operands (GLSL leaves
+ * the sign of % undefined for negative ones). */
+int pptbf_wrap(int n, int p, int o)
+{
+  int d = n - o;
+  int r = (d >= 0) ? d % p : (p - 1) - ((-d - 1) % p);
+  return o + r;
+}
+#endif
 
 /* ---------------------------------------------------------------- conversions, PRNG (§0.2, §2) */
 
@@ -253,6 +295,31 @@ float pptbf_cnoise2(float x, float y, int phi0)
   return pptbf_mix(a0, a1, tx);
 }
 
+#if PPTBF_PERIODIC
+/* pptbf_cnoise2 with the lattice indices wrapped: w = (L, ox, oy), L = 0: not wrapped
+ * (evaluator._cnoise2d's wrap). */
+float pptbf_cnoise2w(float x, float y, int phi0, ivec3 w)
+{
+  int i = int(floor(x));
+  PPTBF_EXACT float fx = x - float(i);
+  int j = int(floor(y));
+  PPTBF_EXACT float fy = y - float(j);
+  PPTBF_EXACT float tx = (fx * fx) * (3.0 - 2.0 * fx);
+  PPTBF_EXACT float ty = (fy * fy) * (3.0 - 2.0 * fy);
+  int i1 = i + 1;
+  int j1 = j + 1;
+  if (w.x != 0) {
+    i1 = pptbf_wrap(i1, w.x, w.y);
+    i = pptbf_wrap(i, w.x, w.y);
+    j1 = pptbf_wrap(j1, w.x, w.z);
+    j = pptbf_wrap(j, w.x, w.z);
+  }
+  PPTBF_EXACT float a0 = pptbf_mix(pptbf_inoise(i, j, phi0), pptbf_inoise(i, j1, phi0), ty);
+  PPTBF_EXACT float a1 = pptbf_mix(pptbf_inoise(i1, j, phi0), pptbf_inoise(i1, j1, phi0), ty);
+  return pptbf_mix(a0, a1, tx);
+}
+#endif
+
 /* ---------------------------------------------------------------- domain transform (§3) */
 
 vec2 pptbf_transform(vec2 uv, PptbfParams P, int phi0)
@@ -274,6 +341,19 @@ vec2 pptbf_transform(vec2 uv, PptbfParams P, int phi0)
   PPTBF_EXACT float X = x0;
   PPTBF_EXACT float Y = y0;
   if (a0 != 0.0) { /* A = 0: every term is 0 * noise = +-0 (x0 >= 10 is unchanged) */
+#if PPTBF_PERIODIC
+    /* the octave's lattice origin + 2 for the x displacement, + 5 in y for the y one */
+    ivec3 ex = ivec3(0, 2, 0);
+    ivec3 ey = ivec3(0, 0, 5);
+    X = x0 + a0 * pptbf_cnoise2w(X0 + 2.0, Y0, phi0, P.nz[0] + ex);
+    X = X + a1 * pptbf_cnoise2w(fx + 2.0, fy, phi0, P.nz[1] + ex);
+    X = X + a2 * pptbf_cnoise2w(X2 + 2.0, Y2, phi0, P.nz[2] + ex);
+    X = X + a3 * pptbf_cnoise2w(X3 + 2.0, Y3, phi0, P.nz[3] + ex);
+    Y = y0 + a0 * pptbf_cnoise2w(X0, Y0 + 5.0, phi0, P.nz[0] + ey);
+    Y = Y + a1 * pptbf_cnoise2w(fx, fy + 5.0, phi0, P.nz[1] + ey);
+    Y = Y + a2 * pptbf_cnoise2w(X2, Y2 + 5.0, phi0, P.nz[2] + ey);
+    Y = Y + a3 * pptbf_cnoise2w(X3, Y3 + 5.0, phi0, P.nz[3] + ey);
+#else
     X = x0 + a0 * pptbf_cnoise2(X0 + 2.0, Y0, phi0);
     X = X + a1 * pptbf_cnoise2(fx + 2.0, fy, phi0);
     X = X + a2 * pptbf_cnoise2(X2 + 2.0, Y2, phi0);
@@ -282,6 +362,7 @@ vec2 pptbf_transform(vec2 uv, PptbfParams P, int phi0)
     Y = Y + a1 * pptbf_cnoise2(fx, fy + 5.0, phi0);
     Y = Y + a2 * pptbf_cnoise2(X2, Y2 + 5.0, phi0);
     Y = Y + a3 * pptbf_cnoise2(X3, Y3 + 5.0, phi0);
+#endif
   }
   PPTBF_EXACT float ca = cos(-P.alpha);
   PPTBF_EXACT float sa = sin(-P.alpha);
@@ -301,6 +382,9 @@ struct PptbfTiling {
   int nrelax;
   float rx;
   float ry;
+#if PPTBF_PERIODIC
+  ivec4 per;   /* P.per: the pavements' lattice period and origin */
+#endif
 };
 
 PptbfTiling pptbf_tiling(int tt)
@@ -364,6 +448,9 @@ PptbfTiling pptbf_tiling(int tt)
 struct PptbfPave {
   vec2 c[9];
   vec2 h[9];
+#if PPTBF_PERIODIC
+  vec2 t[9];   /* integer shift: the cell seen from x is the canonical cell c + t */
+#endif
 };
 
 /* First draw after seeding(a, b, 0). */
@@ -395,6 +482,76 @@ int pptbf_rem_row(int a, int D)
  * next one (same seed: (X_c + 1) + 5 = X_{c+1} + 5 exactly for these integer values), so each
  * distinct draw is made once. With r = 0 the draws are multiplied by 0 (the result is +-0 for any
  * draw), so they are not made. */
+#if PPTBF_PERIODIC
+/* pave of the periodic mode (tilings._pave_periodic): the seeds and the row offset use the
+ * wrapped column / row indices (>= 0 with origins >= 0: no negative seed argument, §9.1), the
+ * cell is built at the wrapped column / row, t = unwrapped - wrapped index. */
+PptbfPave pptbf_pave_periodic(vec2 x, int D, float rx, float ry, int phic, ivec4 per)
+{
+  PptbfPave pv;
+  int a = int(floor(x.x));
+  int b = int(floor(x.y));
+  for (int j = -1; j <= 1; j++) {
+    int Yw = pptbf_wrap(b + j, per.y, per.w);
+    PPTBF_EXACT float Yr = float(Yw);
+    PPTBF_EXACT float Yt = float(pptbf_wrap(b + j + 1, per.y, per.w));
+    PPTBF_EXACT float o = float(pptbf_wrap(Yw, D, 0)) / float(D);
+    PPTBF_EXACT float eB = 0.0;
+    PPTBF_EXACT float eT = 0.0;
+    if (ry != 0.0) {
+      eB = (pptbf_nu(3u, pptbf_U(Yr + 10.0), phic) * ry) * 0.5;
+      eT = (pptbf_nu(3u, pptbf_U(Yt + 10.0), phic) * ry) * 0.5;
+    }
+    PPTBF_EXACT float hy = 0.5 * ((eT + 1.0) - eB);
+    PPTBF_EXACT float cy = (Yr + eB) + hy;
+    uint sy = pptbf_U(Yr + 10.0);
+    PPTBF_EXACT float eL = 0.0;
+    if (rx != 0.0) {
+      eL = (pptbf_nu(pptbf_U(float(pptbf_wrap(a - 1, per.x, per.z)) + 5.0), sy, phic) * rx) * 0.5;
+    }
+    for (int i = -1; i <= 1; i++) {
+      int n = 3 * (j + 1) + (i + 1);
+      int Xw = pptbf_wrap(a + i, per.x, per.z);
+      PPTBF_EXACT float Xc = float(Xw);
+      PPTBF_EXACT float eR = 0.0;
+      if (rx != 0.0) { /* wrap(X + 1) is the next column's wrap(X'): eR is its eL */
+        eR = (pptbf_nu(pptbf_U(float(pptbf_wrap(a + i + 1, per.x, per.z)) + 5.0), sy, phic) * rx) * 0.5;
+      }
+      PPTBF_EXACT float hx = 0.5 * ((eR + 1.0) - eL);
+      PPTBF_EXACT float cx = ((Xc + o) + eL) + hx;
+      pv.c[n] = vec2(cx, cy);
+      pv.h[n] = vec2(hx, hy);
+      pv.t[n] = vec2(float(a + i - Xw), float(b + j - Yw));
+      eL = eR;
+    }
+  }
+  return pv;
+}
+
+/* The canonical copy of a tabulated cell of the deterministic tilings (tilings._home_rows,
+ * pavement_periodic): centre (a, b) + num / den + d with num exact (half-)integers; its home unit
+ * square is (a, b) + floor(num / den), wrapped, and the centre is rebuilt there as
+ * (wrapped home + fl((num - k den) / den)) + d. t = home - wrapped home. */
+vec2 pptbf_home_cell(int a, int b, vec2 num, float den, vec2 d, ivec4 per, out vec2 t)
+{
+  vec2 k = floor(num / den);
+  int hx = a + int(k.x);
+  int hy = b + int(k.y);
+  int wx = pptbf_wrap(hx, per.x, per.z);
+  int wy = pptbf_wrap(hy, per.y, per.w);
+  PPTBF_EXACT vec2 local = (num - k * den) / den;
+  PPTBF_EXACT float cx = (float(wx) + local.x) + d.x;
+  PPTBF_EXACT float cy = (float(wy) + local.y) + d.y;
+  t = vec2(float(hx - wx), float(hy - wy));
+  return vec2(cx, cy);
+}
+#define PPTBF_PAVED_C(n, nx, ny) pv.c[n] = pptbf_home_cell(a, b, vec2(nx, ny), fM, vec2(0.0), per, pv.t[n])
+#define PPTBF_PAVEB_C(n, mx, my, d) pv.c[n] = pptbf_home_cell(a, b, vec2(float(mx), float(my)), 5.0, vec2(d), per, pv.t[n])
+#else
+#define PPTBF_PAVED_C(n, nx, ny) pv.c[n] = pptbf_paved_c(fa, fb, nx, ny, fM)
+#define PPTBF_PAVEB_C(n, mx, my, d) pv.c[n] = pptbf_paveb_c(fa, fb, mx, my, d)
+#endif
+
 PptbfPave pptbf_pave(vec2 x, int D, float rx, float ry, int phic)
 {
   PptbfPave pv;
@@ -442,7 +599,7 @@ vec2 pptbf_paved_c(float fa, float fb, float nx, float ny, float fM)
 }
 
 /* paved (CROSS), N in {2, 3}, §4.2.2. */
-PptbfPave pptbf_paved(vec2 x, int N)
+PptbfPave pptbf_paved(vec2 x, int N PPTBF_PER_PARAM)
 {
   PptbfPave pv;
   int a = int(floor(x.x));
@@ -468,11 +625,11 @@ PptbfPave pptbf_paved(vec2 x, int N)
     PPTBF_EXACT float rx = c1 ? float(qy) : float(qy - M);
     for (int i = 0; i < 3; i++) {
       PPTBF_EXACT float t = float(i - 1);
-      pv.c[3 * i] = pptbf_paved_c(fa, fb, (rx + t) + N2, (ry + t) + 0.5, fM);
+      PPTBF_PAVED_C(3 * i, (rx + t) + N2, (ry + t) + 0.5);
       pv.h[3 * i] = vec2(hA, hB);
-      pv.c[3 * i + 1] = pptbf_paved_c(fa, fb, (rx + float(i - 2)) + 0.5, (ry + t) + N2, fM);
+      PPTBF_PAVED_C(3 * i + 1, (rx + float(i - 2)) + 0.5, (ry + t) + N2);
       pv.h[3 * i + 1] = vec2(hB, hA);
-      pv.c[3 * i + 2] = pptbf_paved_c(fa, fb, ((rx + t) + fN) + 0.5, (ry + float(i)) - N2, fM);
+      PPTBF_PAVED_C(3 * i + 2, ((rx + t) + fN) + 0.5, (ry + float(i)) - N2);
       pv.h[3 * i + 2] = vec2(hB, hA);
     }
   }
@@ -481,11 +638,11 @@ PptbfPave pptbf_paved(vec2 x, int N)
     PPTBF_EXACT float ry = (qx + 1 <= qy && qy <= qx + N) ? float(qx + 1) : float(qx + 1 - M);
     for (int i = 0; i < 3; i++) {
       PPTBF_EXACT float t = float(i - 1);
-      pv.c[3 * i] = pptbf_paved_c(fa, fb, (rx + t) + 0.5, (ry + t) + N2, fM);
+      PPTBF_PAVED_C(3 * i, (rx + t) + 0.5, (ry + t) + N2);
       pv.h[3 * i] = vec2(hB, hA);
-      pv.c[3 * i + 1] = pptbf_paved_c(fa, fb, (rx + t) + N2, (ry + float(i - 2)) + 0.5, fM);
+      PPTBF_PAVED_C(3 * i + 1, (rx + t) + N2, (ry + float(i - 2)) + 0.5);
       pv.h[3 * i + 1] = vec2(hA, hB);
-      pv.c[3 * i + 2] = pptbf_paved_c(fa, fb, (rx + t) - N2, ((ry + t) + float(N - 1)) + 0.5, fM);
+      PPTBF_PAVED_C(3 * i + 2, (rx + t) - N2, ((ry + t) + float(N - 1)) + 0.5);
       pv.h[3 * i + 2] = vec2(hA, hB);
     }
   }
@@ -501,7 +658,7 @@ vec2 pptbf_paveb_c(float fa, float fb, int mx, int my, float d)
 }
 
 /* paveb (BISQUARE), §4.2.3. */
-PptbfPave pptbf_paveb(vec2 x)
+PptbfPave pptbf_paveb(vec2 x PPTBF_PER_PARAM)
 {
   PptbfPave pv;
   int a = int(floor(x.x));
@@ -530,30 +687,30 @@ PptbfPave pptbf_paveb(vec2 x)
   }
   if (found) {
     /* big cells for (ii, jj) = (0,1), (1,0), (1,1), (1,2), (2,1) */
-    pv.c[0] = pptbf_paveb_c(fa, fb, bx - 3 + 1, by - 1 + 2, BIG);
-    pv.c[1] = pptbf_paveb_c(fa, fb, bx - 3 + 2, by - 1 - 1, BIG);
-    pv.c[2] = pptbf_paveb_c(fa, fb, bx, by, BIG);
-    pv.c[3] = pptbf_paveb_c(fa, fb, bx - 3 + 4, by - 1 + 4 - 1, BIG);
-    pv.c[4] = pptbf_paveb_c(fa, fb, bx - 3 + 5, by - 1 + 2 - 2, BIG);
-    pv.c[5] = pptbf_paveb_c(fa, fb, bx - 1, by, SMALL);
-    pv.c[6] = pptbf_paveb_c(fa, fb, bx, by + 2, SMALL);
-    pv.c[7] = pptbf_paveb_c(fa, fb, bx + 2, by + 1, SMALL);
-    pv.c[8] = pptbf_paveb_c(fa, fb, bx + 1, by - 1, SMALL);
+    PPTBF_PAVEB_C(0, bx - 3 + 1, by - 1 + 2, BIG);
+    PPTBF_PAVEB_C(1, bx - 3 + 2, by - 1 - 1, BIG);
+    PPTBF_PAVEB_C(2, bx, by, BIG);
+    PPTBF_PAVEB_C(3, bx - 3 + 4, by - 1 + 4 - 1, BIG);
+    PPTBF_PAVEB_C(4, bx - 3 + 5, by - 1 + 2 - 2, BIG);
+    PPTBF_PAVEB_C(5, bx - 1, by, SMALL);
+    PPTBF_PAVEB_C(6, bx, by + 2, SMALL);
+    PPTBF_PAVEB_C(7, bx + 2, by + 1, SMALL);
+    PPTBF_PAVEB_C(8, bx + 1, by - 1, SMALL);
     for (int n = 0; n < 9; n++) {
       pv.h[n] = (n < 5) ? vec2(BIG) : vec2(SMALL);
     }
   }
   else {
     /* (q_x, q_y) is a small square; the partition of §4.2.3 is complete */
-    pv.c[0] = pptbf_paveb_c(fa, fb, qx, qy, SMALL);
-    pv.c[1] = pptbf_paveb_c(fa, fb, qx - 2, qy + 1, SMALL);
-    pv.c[2] = pptbf_paveb_c(fa, fb, qx + 1, qy + 2, SMALL);
-    pv.c[3] = pptbf_paveb_c(fa, fb, qx - 1, qy - 2, SMALL);
-    pv.c[4] = pptbf_paveb_c(fa, fb, qx + 2, qy - 1, SMALL);
-    pv.c[5] = pptbf_paveb_c(fa, fb, qx - 2, qy - 1, BIG);
-    pv.c[6] = pptbf_paveb_c(fa, fb, qx - 1, qy + 1, BIG);
-    pv.c[7] = pptbf_paveb_c(fa, fb, qx + 1, qy, BIG);
-    pv.c[8] = pptbf_paveb_c(fa, fb, qx, qy - 2, BIG);
+    PPTBF_PAVEB_C(0, qx, qy, SMALL);
+    PPTBF_PAVEB_C(1, qx - 2, qy + 1, SMALL);
+    PPTBF_PAVEB_C(2, qx + 1, qy + 2, SMALL);
+    PPTBF_PAVEB_C(3, qx - 1, qy - 2, SMALL);
+    PPTBF_PAVEB_C(4, qx + 2, qy - 1, SMALL);
+    PPTBF_PAVEB_C(5, qx - 2, qy - 1, BIG);
+    PPTBF_PAVEB_C(6, qx - 1, qy + 1, BIG);
+    PPTBF_PAVEB_C(7, qx + 1, qy, BIG);
+    PPTBF_PAVEB_C(8, qx, qy - 2, BIG);
     for (int n = 0; n < 9; n++) {
       pv.h[n] = (n < 5) ? vec2(SMALL) : vec2(BIG);
     }
@@ -563,7 +720,7 @@ PptbfPave pptbf_paveb(vec2 x)
 
 /* pavec (APAVEMENT), §4.2.4. Table entry = (OX + 8) | (OY + 8) << 4 | (2 SX) << 8 | (2 SY) << 10
  * (quarter units: lower-left corner OX, OY; half-size SX, SY), rows qq = 0..8, columns n = 0..8. */
-PptbfPave pptbf_pavec(vec2 x)
+PptbfPave pptbf_pavec(vec2 x PPTBF_PER_PARAM)
 {
   const int TAB[81] = int[81](
     2713, 1976, 2491, 1707, 1435, 2427, 1673, 2440, 1703,
@@ -618,9 +775,14 @@ PptbfPave pptbf_pavec(vec2 x)
     PPTBF_EXACT float oy = float(((e >> 4) & 15) - 8) * 0.25;
     PPTBF_EXACT float hx = float((e >> 8) & 3) * 0.125;
     PPTBF_EXACT float hy = float((e >> 10) & 3) * 0.125;
+#if PPTBF_PERIODIC
+    vec2 num = vec2(float((e & 15) - 8), float(((e >> 4) & 15) - 8));
+    pv.c[n] = pptbf_home_cell(a, b, num, 4.0, vec2(hx, hy), per, pv.t[n]);
+#else
     PPTBF_EXACT float cx = (fa + ox) + hx;
     PPTBF_EXACT float cy = (fb + oy) + hy;
     pv.c[n] = vec2(cx, cy);
+#endif
     pv.h[n] = vec2(hx, hy);
   }
   return pv;
@@ -628,25 +790,30 @@ PptbfPave pptbf_pavec(vec2 x)
 
 PptbfPave pptbf_pavement(vec2 x, PptbfTiling T, int phic)
 {
+#if PPTBF_PERIODIC
+#define PPTBF_PAVE_CALL pptbf_pave_periodic(x, T.D, T.rx, T.ry, phic, T.per)
+#else
+#define PPTBF_PAVE_CALL pptbf_pave(x, T.D, T.rx, T.ry, phic)
+#endif
 #if PPTBF_SPEC_TILING == 0
-  return pptbf_pave(x, T.D, T.rx, T.ry, phic);
+  return PPTBF_PAVE_CALL;
 #elif PPTBF_SPEC_TILING == 1
-  return pptbf_paved(x, T.N);
+  return pptbf_paved(x, T.N PPTBF_PER_ARG);
 #elif PPTBF_SPEC_TILING == 2
-  return pptbf_paveb(x);
+  return pptbf_paveb(x PPTBF_PER_ARG);
 #elif PPTBF_SPEC_TILING == 3
-  return pptbf_pavec(x);
+  return pptbf_pavec(x PPTBF_PER_ARG);
 #else
   if (T.base == 1) {
-    return pptbf_paved(x, T.N);
+    return pptbf_paved(x, T.N PPTBF_PER_ARG);
   }
   if (T.base == 2) {
-    return pptbf_paveb(x);
+    return pptbf_paveb(x PPTBF_PER_ARG);
   }
   if (T.base == 3) {
-    return pptbf_pavec(x);
+    return pptbf_pavec(x PPTBF_PER_ARG);
   }
-  return pptbf_pave(x, T.D, T.rx, T.ry, phic);
+  return PPTBF_PAVE_CALL;
 #endif
 }
 
@@ -655,6 +822,10 @@ struct PptbfPoints {
   vec2 p[PPTBF_MAXPTS];
   vec2 c[PPTBF_MAXPTS];
   vec2 h[PPTBF_MAXPTS];
+#if PPTBF_PERIODIC
+  vec2 sp[PPTBF_MAXPTS]; /* the canonical position the seeds hash; while the set is built: the
+                            integer shift of the point's cell (PptbfPave.t) */
+#endif
   int n;
 };
 
@@ -674,6 +845,9 @@ void pptbf_pointset(PptbfPave pv, float psi, int phic, inout PptbfPoints S)
     S.p[n] = vec2(c.x + rx, c.y + ry);
     S.c[n] = c;
     S.h[n] = h;
+#if PPTBF_PERIODIC
+    S.sp[n] = pv.t[n];
+#endif
   }
   S.n = 9;
 #else
@@ -740,6 +914,9 @@ void pptbf_pointset(PptbfPave pv, float psi, int phic, inout PptbfPoints S)
         S.p[m] = vec2(sc.x + rx, sc.y + ry);
         S.c[m] = sc;
         S.h[m] = sh;
+#if PPTBF_PERIODIC
+        S.sp[m] = pv.t[n];
+#endif
         S.n = m + 1;
       }
     }
@@ -771,6 +948,14 @@ void pptbf_relaxed_points(vec2 q, PptbfTiling T, float jitter, int phic, inout P
     PptbfPoints L;
     L.n = 0;
     pptbf_pointset(pptbf_pavement(pq.c[it - 1], T, phic), T.psi, phic, L);
+#if PPTBF_PERIODIC
+    for (int i = 0; i < L.n; i++) { /* canonical sub-cells -> the canonical frame of cell k */
+      PPTBF_EXACT vec2 lp = L.p[i] + L.sp[i];
+      PPTBF_EXACT vec2 lc = L.c[i] + L.sp[i];
+      L.p[i] = lp;
+      L.c[i] = lc;
+    }
+#endif
     PPTBF_EXACT vec2 C = pq.c[it - 1];
     PPTBF_EXACT vec2 H = pq.h[it - 1];
     PPTBF_EXACT float ctop = C.y + H.y;
@@ -854,8 +1039,17 @@ void pptbf_relaxed_points(vec2 q, PptbfTiling T, float jitter, int phic, inout P
     for (int i = 0; i < L.n; i++) {
       if (pptbf_inside(L.p[i], C, H) && S.n < PPTBF_MAXPTS) {
         PPTBF_EXACT vec2 pj = L.p[i] * jitter + L.c[i] * (1.0 - jitter); /* §4.5 */
+#if PPTBF_PERIODIC
+        PPTBF_EXACT vec2 tk = pq.t[it - 1];
+        PPTBF_EXACT vec2 pk = pj + tk;
+        PPTBF_EXACT vec2 ck = L.c[i] + tk;
+        S.sp[S.n] = pj;
+        S.p[S.n] = pk;
+        S.c[S.n] = ck;
+#else
         S.p[S.n] = pj;
         S.c[S.n] = L.c[i];
+#endif
         S.h[S.n] = L.h[i];
         S.n = S.n + 1;
       }
@@ -877,7 +1071,17 @@ PptbfPoints pptbf_points(vec2 q, PptbfTiling T, float jitter, int phic)
   pptbf_pointset(pptbf_pavement(q, T, phic), T.psi, phic, S);
   for (int i = 0; i < S.n; i++) {
     PPTBF_EXACT vec2 pj = S.p[i] * jitter + S.c[i] * (1.0 - jitter); /* §4.5 */
+#if PPTBF_PERIODIC
+    /* blended in the canonical cell (the seeds hash it), then moved by the cell's shift */
+    PPTBF_EXACT vec2 t = S.sp[i];
+    PPTBF_EXACT vec2 pk = pj + t;
+    PPTBF_EXACT vec2 ck = S.c[i] + t;
+    S.sp[i] = pj;
+    S.p[i] = pk;
+    S.c[i] = ck;
+#else
     S.p[i] = pj;
+#endif
   }
   return S;
 }
@@ -1439,6 +1643,9 @@ void pptbf_eval(vec2 uv, PptbfParams P, out float value, out float random)
 
   /* point process (§4) */
   PptbfTiling T = pptbf_tiling(P.tt);
+#if PPTBF_PERIODIC
+  T.per = P.per;
+#endif
   if (!pptbf_spec_ok(P, T)) {
     value = uintBitsToFloat(0x7FC00000u); /* NaN: parameters outside the compiled class */
     random = value;
@@ -1509,7 +1716,7 @@ void pptbf_eval(vec2 uv, PptbfParams P, out float value, out float random)
   if (classic && P.omega != 0.0) {
     int k0 = sig[0];
     vec2 p0 = S.p[k0];
-    uint s0w = pptbf_window_seed(p0, phi0);
+    uint s0w = pptbf_window_seed(PPTBF_HASHED(S, k0, p0), phi0);
     float rho0 = 0.5 * pptbf_next(s0w) + 0.5;
     vec2 dq0 = q - p0;
     float rE0 = pptbf_len(dq0);
@@ -1531,7 +1738,7 @@ void pptbf_eval(vec2 uv, PptbfParams P, out float value, out float random)
     int kk = sig[r];
     vec2 p = S.p[kk];
     /* window draws (§5.1) */
-    uint sw = pptbf_window_seed(p, phi0);
+    uint sw = pptbf_window_seed(PPTBF_HASHED(S, kk, p), phi0);
     float rho = 0.5 * pptbf_next(sw) + 0.5;
     float jr = float(P.jmax - P.jmin) * (0.5 * pptbf_next(sw) + 0.5);
     int J = P.jmin + int(jr);
@@ -1619,7 +1826,7 @@ void pptbf_eval(vec2 uv, PptbfParams P, out float value, out float random)
       h = S.h[kk];
       W = lw[m];
       J = lj[m];
-      sf = pptbf_feature_seed(p, phi0);
+      sf = pptbf_feature_seed(PPTBF_HASHED(S, kk, p), phi0);
       feat = 0.0; /* bombing 1 - 4 */
     }
     if (ik < J) {
@@ -1712,7 +1919,7 @@ void pptbf_eval(vec2 uv, PptbfParams P, out float value, out float random)
   if (classic && P.winshape == 0 && wsum > 0.0) {
     vv = vv / wsum;
   }
-  if (vv < 0.0) {
+  if (!(vv >= 0.0)) { /* also NaN (0/0 of a degenerate cell) -> 0, whatever max() does here */
     vv = 0.0;
   }
   value = vv;

@@ -12,7 +12,13 @@ its backend (OpenGL, Vulkan, Metal):
   the permutation's integers are exact in float32);
 * a write-only RG32F image of one band of rows (value, random), read back after each
   dispatch: a band is the unit of work, so a caller can spread a large image over several
-  event-loop ticks (:class:`Job`) and the GPU never runs one long dispatch.
+  event-loop ticks (:class:`Job`) and the GPU never runs one long dispatch;
+* variants (``glsl_params.blender_resources``): points mode (``PPTBF_POINTS``: the (u, v) of
+  a band of points in an RG32F texture) and the periodic mode (``PPTBF_PERIODIC``: the period
+  slots in a second uniform buffer).
+
+:class:`BlenderGpuEvaluator` is the bake engine's evaluator (``core.evaluators.Evaluator``)
+on top of these; :class:`Job` and :func:`render` are the banded preview / CLI renders.
 
 Everything here must run in Blender's main thread with a GPU context: in the UI always; in
 background mode (``blender -b``, the bpy module) only after the GPU has been initialised --
@@ -33,17 +39,19 @@ import numpy as np
 
 import bpy
 
-from ..core.glsl_params import (BLENDER_BLOCK_TYPEDEF, BLENDER_LOCAL_SIZE, BLENDER_RESOURCES,
-                                 pack, spec_defines, zoom_for)
+from ..core.evaluators import Evaluator
+from ..core.glsl_params import (BLENDER_LOCAL_SIZE, SLOTS, blender_resources, pack,
+                                 spec_defines, zoom_for)
 from .. import gpu_harness
 
 __all__ = ["available", "ensure_context", "Job", "render", "GPUUnavailable", "backend_info",
-           "band_pixels_for"]
+           "band_pixels_for", "BlenderGpuEvaluator"]
 
 ENTRY_FILE = "pptbf_blender.comp"
 INIT_SCENE = ".PPTBF GPU init"   # the empty scene of ensure_context (render handlers skip it)
 LOCAL = BLENDER_LOCAL_SIZE[0]   # local group size (8 x 8 invocations)
 BAND_PIXELS = 64 * 1024         # pixels per dispatch: ~20-200 ms on a 2-core llvmpipe
+POINTS_WIDTH = 256              # points mode: a band of points is a 256-wide RG32F image
 
 _state = {"ok": None, "shaders": {}, "tables": {}, "rate": None, "broken": None}
 
@@ -131,8 +139,10 @@ def shader(defines: dict):
     if sh is None:
         gpu = _gpu()
         info = gpu.types.GPUShaderCreateInfo()
-        info.typedef_source(BLENDER_BLOCK_TYPEDEF)
-        for kind, *args in BLENDER_RESOURCES:
+        typedef, resources = blender_resources("PPTBF_POINTS" in defines,
+                                               defines.get("PPTBF_PERIODIC") == "1")
+        info.typedef_source(typedef)
+        for kind, *args in resources:
             if kind == "image":
                 info.image(*args, qualifiers={'WRITE'})
             else:
@@ -157,6 +167,12 @@ def _float_texture(values):
     data = np.asarray(values, dtype=np.float32).ravel()
     buf = gpu.types.Buffer('FLOAT', data.size, data.tolist())
     return gpu.types.GPUTexture((data.size, 1), format='R32F', data=buf)
+
+
+def _uniform_buf(values):
+    gpu = _gpu()
+    data = np.asarray(values, dtype=np.float32).ravel()
+    return gpu.types.GPUUniformBuf(gpu.types.Buffer('FLOAT', data.size, data.tolist()))
 
 
 def _table_textures(tables):
@@ -200,6 +216,119 @@ def _read_rg(tex, rows: int, width: int) -> np.ndarray:
     return np.array(c, dtype=np.float32, copy=True)
 
 
+class BlenderGpuEvaluator(Evaluator):
+    """The GLSL library in Blender's ``gpu`` module as a bake-engine evaluator
+    (``core.evaluators.Evaluator``): ``grid`` = one dispatch + read-back per band of at most
+    ``band_pixels`` pixels, ``points`` = the ``PPTBF_POINTS`` variant (compiled on first use),
+    ``period`` = the ``PPTBF_PERIODIC`` variants. Main thread only, with a GPU context
+    (:func:`ensure_context` in background mode). Shaders and table textures are cached for the
+    session; the band textures for the evaluator."""
+
+    name = "glsl"
+    band_pixels = BAND_PIXELS
+
+    def __init__(self, params, zoom, tables=None, period=None, shift=(10.0, 10.0),
+                 specialize: bool = True, band_pixels: int | None = None):
+        if not available():
+            raise GPUUnavailable("Blender's GPU module is not available here "
+                                 "(background mode before GPU initialisation?)")
+        super().__init__(params, zoom, tables, period, shift)
+        if tables is None:
+            from ..core.tables import project_tables
+            tables = project_tables()
+        if band_pixels is not None:
+            self.band_pixels = int(band_pixels)
+        self._defs = _defines(params, specialize)
+        if period is not None:
+            self._defs["PPTBF_PERIODIC"] = "1"
+        self._shaders = {False: shader(self._defs)}
+        self._perm, self._noise = _table_textures(tables)
+        block = pack(params, self.zoom, self.shift, period)
+        self._ubo = _uniform_buf(block[:4 * SLOTS])
+        self._period_ubo = _uniform_buf(block[4 * SLOTS:]) if period is not None else None
+        self._bands = {}
+
+    def _shader(self, points: bool):
+        sh = self._shaders.get(points)
+        if sh is None:
+            sh = self._shaders[points] = shader(dict(self._defs, PPTBF_POINTS="1"))
+        return sh
+
+    def _band(self, width: int, rows: int):
+        tex = self._bands.get((width, rows))
+        if tex is None:
+            tex = self._bands[(width, rows)] = _gpu().types.GPUTexture((width, rows),
+                                                                       format='RG32F')
+        return tex
+
+    def _dispatch(self, sh, band, origin, size, offset, w, h, rows, coords=None):
+        """One band: bind, dispatch (w x h invocations), read back (rows x w x 2)."""
+        gpu = _gpu()
+        sh.bind()
+        if coords is not None:
+            sh.uniform_sampler("pptbf_coords", coords)
+        sh.uniform_block("pptbf_block", self._ubo)
+        if self._period_ubo is not None:
+            sh.uniform_block("pptbf_period", self._period_ubo)
+        sh.uniform_sampler("pptbf_perm_tex", self._perm)
+        sh.uniform_sampler("pptbf_noise_tex", self._noise)
+        sh.image("pptbf_out", band)
+        sh.uniform_int("pptbf_origin", origin)
+        sh.uniform_int("pptbf_size", size)
+        if offset is not None:   # the points variant has no pixel offset
+            sh.uniform_float("pptbf_offset", offset)
+        gpu.compute.dispatch(sh, (w + LOCAL - 1) // LOCAL, (h + LOCAL - 1) // LOCAL, 1)
+        return _read_rg(band, rows, size[0])   # waits for the dispatch
+
+    def grid(self, size: int, j0: int, j1: int, offset: float = 0.0):
+        size, j0, j1 = int(size), int(j0), int(j1)
+        if size < 1 or not 0 <= j0 <= j1 <= size:
+            raise ValueError(f"bad grid rows {j0}..{j1} of size {size}")
+        value = np.empty((j1 - j0, size), np.float32)
+        random = np.empty((j1 - j0, size), np.float32)
+        if j1 == j0:
+            return value, random
+        rows = max(LOCAL, (max(1, self.band_pixels // size)) // LOCAL * LOCAL)
+        rows = min(rows, (j1 - j0 + LOCAL - 1) // LOCAL * LOCAL)
+        sh = self._shader(False)
+        off = (float(offset), float(offset))
+        for y0 in range(j0, j1, rows):
+            h = min(rows, j1 - y0)
+            t0 = time.perf_counter()
+            rg = self._dispatch(sh, self._band(size, rows), (0, y0), (size, size), off,
+                                size, h, rows)
+            value[y0 - j0:y0 - j0 + h] = rg[:h, :, 0]
+            random[y0 - j0:y0 - j0 + h] = rg[:h, :, 1]
+            _record_rate(size * h, time.perf_counter() - t0)
+        return value, random
+
+    def points(self, u, v):
+        u = np.asarray(u, dtype=np.float32)
+        v = np.asarray(v, dtype=np.float32)
+        if u.shape != v.shape:
+            raise ValueError(f"points: u and v shapes differ ({u.shape}, {v.shape})")
+        uv = np.stack([u.ravel(), v.ravel()], axis=1)
+        n = len(uv)
+        out = np.empty((n, 2), np.float32)
+        width = POINTS_WIDTH
+        rows = max(1, min(self.band_pixels // width, (n + width - 1) // width))
+        sh = self._shader(True)
+        gpu = _gpu()
+        band = self._band(width, rows)
+        for s0 in range(0, n, width * rows):
+            chunk = np.zeros((rows * width, 2), np.float32)   # padding: (0, 0), discarded
+            m = min(width * rows, n - s0)
+            chunk[:m] = uv[s0:s0 + m]
+            coords = gpu.types.GPUTexture((width, rows), format='RG32F', data=gpu.types.Buffer(
+                'FLOAT', chunk.size, chunk.ravel().tolist()))
+            rg = self._dispatch(sh, band, (0, 0), (width, rows), None, width, rows, rows, coords)
+            out[s0:s0 + m] = rg.reshape(-1, 2)[:m]
+        return out[:, 0].reshape(u.shape), out[:, 1].reshape(u.shape)
+
+    def close(self) -> None:
+        self._bands.clear()
+
+
 class Job:
     """A banded render: ``step()`` evaluates the next band of rows (one dispatch + read-back);
     ``done`` when every row is filled; ``pptbf`` and ``random`` are the float32 (H, W)
@@ -212,24 +341,14 @@ class Job:
 
     def __init__(self, params, size, domain="uv", tables=None, shift=(10.0, 10.0),
                  offset=0.0, specialize=True, band_pixels=BAND_PIXELS):
-        if not available():
-            raise GPUUnavailable("Blender's GPU module is not available here "
-                                 "(background mode before GPU initialisation?)")
         self.size = int(size)
         if self.size < 1:
             raise ValueError("size must be >= 1")
-        if tables is None:
-            from ..core.tables import project_tables
-            tables = project_tables()
-        gpu = _gpu()
-        self._shader = shader(_defines(params, specialize))
-        self._perm, self._noise = _table_textures(tables)
-        block = pack(params, zoom_for(params, self.size, domain), shift)
-        self._ubo = gpu.types.GPUUniformBuf(gpu.types.Buffer('FLOAT', block.size, block.tolist()))
-        self._offset = (float(offset), float(offset))
+        self._ev = BlenderGpuEvaluator(params, zoom_for(params, self.size, domain), tables,
+                                       None, shift, specialize, band_pixels)
+        self._offset = float(offset)
         self.rows = max(LOCAL, (max(1, band_pixels // self.size)) // LOCAL * LOCAL)
         self.rows = min(self.rows, (self.size + LOCAL - 1) // LOCAL * LOCAL)
-        self._band = gpu.types.GPUTexture((self.size, self.rows), format='RG32F')
         self.pptbf = np.empty((self.size, self.size), np.float32)
         self.random = np.empty((self.size, self.size), np.float32)
         self.next_row = 0
@@ -246,25 +365,12 @@ class Job:
         """Render the next band; returns ``done``."""
         if self.done:
             return True
-        gpu = _gpu()
-        t0 = time.perf_counter()
         y0 = self.next_row
         h = min(self.rows, self.size - y0)
-        sh = self._shader
-        sh.bind()
-        sh.uniform_block("pptbf_block", self._ubo)
-        sh.uniform_sampler("pptbf_perm_tex", self._perm)
-        sh.uniform_sampler("pptbf_noise_tex", self._noise)
-        sh.image("pptbf_out", self._band)
-        sh.uniform_int("pptbf_origin", (0, y0))
-        sh.uniform_int("pptbf_size", (self.size, self.size))
-        sh.uniform_float("pptbf_offset", self._offset)
-        gpu.compute.dispatch(sh, (self.size + LOCAL - 1) // LOCAL, (h + LOCAL - 1) // LOCAL, 1)
-        rg = _read_rg(self._band, self.rows, self.size)   # waits for the dispatch
-        self.pptbf[y0:y0 + h] = rg[:h, :, 0]
-        self.random[y0:y0 + h] = rg[:h, :, 1]
+        v, r = self._ev.grid(self.size, y0, y0 + h, self._offset)
+        self.pptbf[y0:y0 + h] = v
+        self.random[y0:y0 + h] = r
         self.next_row = y0 + h
-        _record_rate(self.size * h, time.perf_counter() - t0)
         return self.done
 
     def run(self, cancelled=None):

@@ -19,6 +19,11 @@ slot  .x                   .y                   .z                   .w
 7     shift x              shift y              0 (reserved)         0 (reserved)
 ====  ===================  ===================  ===================  ===================
 
+Periodic mode (``pack(..., period=Period)``, the library built with ``PPTBF_PERIODIC 1``): 5
+more ``vec4`` follow the 128 bytes (the harness's ``uPeriod``, Blender's second uniform buffer):
+slot 8 = (px, py, ox, oy) of the domain lattice, slot 9 + m = (L, ox, oy, 0) of the value-noise
+lattice of turbulence octave m (L = 0: not wrapped); all integers, stored as exact floats.
+
 Integers are truncated on the host (C++ ``static_cast<int>``) and stored as exact
 float values; the angle products are computed in double and rounded once
 (``kernel_params.to_kernel``). The resolution ``R`` is not passed: the kernel
@@ -35,11 +40,13 @@ import numpy as np
 
 from .kernel_params import tiling_info, to_kernel
 
-__all__ = ["SLOTS", "NBYTES", "zoom_for", "kernel_values", "pack", "pack_bytes", "uniform_vec4s",
-           "spec_defines", "GENERIC_SPEC", "BLENDER_BLOCK_TYPEDEF", "BLENDER_RESOURCES"]
+__all__ = ["SLOTS", "NBYTES", "PERIOD_SLOTS", "period_values", "zoom_for", "kernel_values", "pack",
+           "pack_bytes", "uniform_vec4s", "spec_defines", "GENERIC_SPEC", "BLENDER_BLOCK_TYPEDEF",
+           "BLENDER_RESOURCES", "blender_resources"]
 
 SLOTS = 8
 NBYTES = SLOTS * 16
+PERIOD_SLOTS = 5   # periodic mode: slots 8 - 12 after the block
 UV_WIDTH = 400   # "uv" domain: the pattern of the paper's 400x400 images on [0,1]^2
 
 _F32 = np.float32
@@ -75,19 +82,36 @@ def kernel_values(params: dict, zoom, shift=(10.0, 10.0)) -> dict:
     }
 
 
-def pack(params: dict, zoom, shift=(10.0, 10.0)) -> np.ndarray:
-    """float32 array (32,) = 8 vec4 in the layout above."""
+def period_values(period) -> list:
+    """The 20 integers of the period slots (layout above) of a ``periodic.Period`` (or a
+    ``(px, py)`` pair: noise not wrapped)."""
+    from .periodic import Period
+    period = Period.of(period)
+    vals = [period.px, period.py, period.ox, period.oy]
+    octaves = list(period.noise) or [(0, 0, 0)] * 4
+    for L, ox, oy in octaves:
+        vals += [L, ox, oy, 0]
+    return [int(v) for v in vals]
+
+
+def _exact(v) -> np.float32:
+    f = _F32(int(v))
+    if int(f) != int(v):
+        raise ValueError(f"integer parameter {int(v)} not exactly representable")
+    return f
+
+
+def pack(params: dict, zoom, shift=(10.0, 10.0), period=None) -> np.ndarray:
+    """float32 array (32,) = 8 vec4 in the layout above; with a ``periodic.Period``,
+    (52,) = the 8 vec4 and the 5 period slots."""
     vals = kernel_values(params, zoom, shift)
     out = np.empty(SLOTS * 4, dtype=np.float32)
     for i, v in enumerate(vals.values()):
-        if isinstance(v, (int, np.integer)):
-            f = _F32(int(v))
-            if int(f) != int(v):
-                raise ValueError(f"integer parameter {int(v)} not exactly representable")
-            out[i] = f
-        else:
-            out[i] = _F32(v)
-    return out
+        out[i] = _exact(v) if isinstance(v, (int, np.integer)) else _F32(v)
+    if period is None:
+        return out
+    extra = np.array([_exact(v) for v in period_values(period)], dtype=np.float32)
+    return np.concatenate([out, extra])
 
 
 def pack_bytes(params: dict, zoom, shift=(10.0, 10.0)) -> bytes:
@@ -139,3 +163,21 @@ BLENDER_RESOURCES = (
     ("push_constant", "VEC2", "pptbf_offset"),        # pixel offset: 0 (i/W) or 0.5 (centres)
 )
 BLENDER_LOCAL_SIZE = (8, 8, 1)
+
+# The variants' extra resources (glsl/pptbf_blender.comp): points mode, periodic mode.
+BLENDER_PERIOD_TYPEDEF = "struct PptbfPeriod {\n" + "".join(
+    f"  vec4 q{i};\n" for i in range(PERIOD_SLOTS)) + "};\n"
+BLENDER_POINTS_RESOURCES = (
+    ("sampler", 2, "FLOAT_2D", "pptbf_coords"),       # RG32F: (u, v) of a band of points
+)
+BLENDER_PERIODIC_RESOURCES = (
+    ("uniform_buf", 1, "PptbfPeriod", "pptbf_period"),  # slots 8 - 12 of pack(..., period)
+)
+
+
+def blender_resources(points: bool = False, periodic: bool = False) -> tuple:
+    """(typedef source, resources) of a variant of the Blender entry."""
+    typedef = BLENDER_BLOCK_TYPEDEF + (BLENDER_PERIOD_TYPEDEF if periodic else "")
+    res = BLENDER_RESOURCES + (BLENDER_POINTS_RESOURCES if points else ()) \
+        + (BLENDER_PERIODIC_RESOURCES if periodic else ())
+    return typedef, res
