@@ -8,6 +8,12 @@
   existing file of the same name untouched. The modal operator itself (timer events, Esc)
   needs a window event loop, which the bpy module does not have: in background mode
   ``INVOKE_DEFAULT`` runs the synchronous path (checked);
+* the GPU path (after one render initialised the GPU): the modal path's ``GpuBakeJob``,
+  ticked here as the operator's timer does, bakes files equal to the numpy worker's bake of
+  the same request (masks bitwise on >= 99.9 % of the pixels, raw values within 1e-4·max),
+  in several ticks; cancelled half way it leaves the folder as it was; the operator reports
+  backend glsl, and numpy with the preference "CPU (numpy)"; after a shader the driver
+  rejects, the GPU job fails cleanly (no file) and the numpy fallback bakes, reported;
 * errors: one-line reports (unwritable folder, bad template, ...), nothing written;
 * headless: a saved .blend reopened in a fresh process and baked as in docs/baking.md.
 """
@@ -91,8 +97,11 @@ r["files"] = sorted(os.listdir(out))
 r["specs"] = {f: spec(os.path.join(out, f)) for f in r["files"]}
 imgs = {i.name: i for i in bpy.data.images if i.filepath}
 r["colour"] = {n: i.colorspace_settings.name for n, i in imgs.items()}
-# masks: white fraction and equality with the quantile mask of the numpy reference
-val = ev.render(params, N)["pptbf"]
+# masks: white fraction and equality with the quantile mask of the numpy reference, at the
+# engine's sampling positions (uv domain: pixel centres)
+E = H.sub("addon.core.evaluators")
+off = H.sub("addon.core.bake").pixel_offset("uv")
+val = E.render_grid(E.NumpyEvaluator(params, ev.domain_zoom(params, N, "uv")), N, off)["pptbf"]
 r["white"], r["equal"] = {}, {}
 for c, lab in ((0.3, "030"), (0.55, "055")):
     px = H.image_pixels(imgs[f"Rock_256_mask_{lab}.png"])[..., 0]
@@ -318,3 +327,139 @@ print("RESULT " + json.dumps(dict(files=sorted(os.listdir(tex)), same=same)))
     r = _result(_run("H.install(REPO)\n" + code, tmp_path, repo_root, enable=False))
     assert r["files"] == ["Bricks_mask.png", "Bricks_random.png"]
     assert r["same"] == {"Bricks_mask.png": True, "Bricks_random.png": True}
+
+
+# --- the GPU path (issue 9): GLSL in Blender's gpu module, band by band in timer ticks -------
+
+GPU_BAKE_CODE = """
+r = {}
+gg = H.sub("addon.blender.gpu_glsl")
+prefs = bpy.context.preferences.addons[H.MODULE].preferences
+mat, node = material_with_node("Mat", "cells")
+s = bpy.context.scene.pptbf_bake              # the panel's settings
+s.use_mask = s.use_pptbf = s.use_random = True
+s.file_format = 'EXR_FLOAT'
+s.resolution = 512
+ref = P.find_node(bpy.context, material="Mat")
+
+def request(sub, name="gpu"):
+    folder = os.path.join(TMP, sub)
+    os.makedirs(folder, exist_ok=True)
+    s.directory, s.bake_name = folder, name
+    return B.build_request(s, ref)
+
+def read(path):
+    import OpenImageIO as oiio
+    inp = oiio.ImageInput.open(path)
+    px = inp.read_image("float")
+    inp.close()
+    return np.asarray(px, np.float32)[..., 0]
+
+def ticked(job):
+    # the modal operator's timer, played here: one step per tick, the event loop in between;
+    # budget 0 = one band per tick (what a tick does on a slow GPU; any GPU takes several)
+    fractions, t0 = [], time.time()
+    while not job.done and time.time() - t0 < 600:
+        job.step(0.0)
+        fractions.append(job.fraction)
+        time.sleep(0.002)
+    return fractions
+
+# background mode before the GPU is initialised: numpy, whatever the preference
+r["before"] = [prefs.bake_backend, B.gpu_backend() is None, type(B.new_job(request("x"))).__name__]
+gg.ensure_context()
+r["gpu_backend"] = B.gpu_backend() is gg.BlenderGpuEvaluator
+
+# the modal path's GPU job, ticked with the operator's budget
+job = B.new_job(request("gpu")).start()
+r["job"] = [type(job).__name__, len(B.running_jobs())]
+fr = ticked(job)
+r["ticks"], r["monotonic"] = job.ticks, all(a <= b for a, b in zip(fr, fr[1:]))
+r["mid_tick"] = any(0.0 < f < 1.0 for f in fr)
+r["gpu_state"] = [job.done, job.cancelled, repr(job.error), job.gpu_error,
+                  job.result.backend if job.result else None, len(B.running_jobs())]
+# the numpy worker thread of the same request
+njob = B.BakeJob(request("numpy")).start()
+njob.wait(600)
+r["numpy_state"] = [njob.done, repr(njob.error), njob.result.backend]
+r["files"] = [sorted(os.listdir(os.path.join(TMP, d))) for d in ("gpu", "numpy")]
+r["agree"] = {}
+for out in ("mask", "pptbf", "random"):
+    g, n = (read(os.path.join(TMP, d, f"gpu_{out}.exr")) for d in ("gpu", "numpy"))
+    same = (g == n) if out == "mask" else (np.abs(g - n) <= 1e-4 * float(np.max(n)))
+    r["agree"][out] = [float(np.mean(same)), int(np.isnan(g).sum()), list(g.shape)]
+r["mask_white"] = [float(np.mean(read(os.path.join(TMP, "gpu", "gpu_mask.exr")) > 0.5)),
+                   P.node_params(node)["threshold"]]
+
+# cancel half way (Esc): the generator is closed, the folder is as it was
+keep = os.path.join(TMP, "cancel", "keep_mask.exr")
+os.makedirs(os.path.dirname(keep))
+with open(keep, "wb") as f:
+    f.write(b"an older bake")
+job = B.new_job(request("cancel", "keep")).start()
+seen = set()
+while job.fraction < 0.3 and not job.done:
+    job.step(0.0)                                # one band per tick
+    seen |= set(os.listdir(os.path.dirname(keep)))
+r["cancel_at"] = [job.fraction, job.ticks, sorted(f for f in seen if f.startswith("."))]
+job.cancel()
+r["cancelled"] = [job.done, job.cancelled, job.result is None, len(B.running_jobs()),
+                  sorted(os.listdir(os.path.dirname(keep))), open(keep, "rb").read().decode()]
+
+# the operator (synchronous here) bakes on the GPU and says so; "CPU (numpy)" keeps numpy
+for pref in ('AUTO', 'NUMPY'):
+    prefs.bake_backend = pref
+    d = os.path.join(TMP, "op_" + pref); os.makedirs(d)
+    bpy.ops.pptbf.bake(material="Mat", directory=d, resolution=64, outputs="mask",
+                       bake_name="op", load_images=False)
+    r["op_" + pref] = [B.last_result.backend, sorted(os.listdir(d))]
+prefs.bake_backend = 'AUTO'
+
+# a GPU failure (a shader the driver rejects: the GPU is off for the session) falls back to
+# the numpy worker with a one-line report; the GPU job left nothing behind
+try:
+    gg.shader({"PPTBF_SPEC_TILING": "("})
+except gg.GPUUnavailable:
+    pass
+r["after_reject"] = B.gpu_backend() is None
+failed = B.GpuBakeJob(request("fail"), gg.BlenderGpuEvaluator).run()
+r["failed"] = [failed.done, bool(failed.gpu_error), "\\n" not in (failed.gpu_error or ""),
+               repr(failed.error), sorted(os.listdir(os.path.join(TMP, "fail")))]
+reports = []
+back = B.fallback(failed, lambda kind, msg: reports.append([sorted(kind), msg])).start()
+back.wait(600)
+r["fallback"] = [type(back).__name__, back.result.backend, reports,
+                 sorted(os.listdir(os.path.join(TMP, "fail")))]
+print("RESULT " + json.dumps(r))
+"""
+
+
+def test_gpu_bake_in_ticks_matches_numpy(repo_root, tmp_path):
+    proc = _run(GPU_BAKE_CODE, tmp_path, repo_root)
+    r = _result(proc)
+    assert r["before"] == ["AUTO", True, "BakeJob"]
+    assert r["gpu_backend"]
+    assert r["job"] == ["GpuBakeJob", 1]
+    assert r["ticks"] >= 3 and r["monotonic"] and r["mid_tick"], r
+    assert r["gpu_state"] == [True, False, "None", None, "glsl", 0]
+    assert r["numpy_state"] == [True, "None", "numpy"]
+    want = ["gpu_mask.exr", "gpu_pptbf.exr", "gpu_random.exr"]
+    assert r["files"] == [want, want]                    # no temporary, no scratch left
+    for out, (frac, nans, shape) in r["agree"].items():
+        assert frac >= 0.999 and nans == 0 and shape == [512, 512], (out, frac, nans)
+    assert r["mask_white"][0] == pytest.approx(r["mask_white"][1], abs=0.01)   # the coverage
+    frac, ticks, temps = r["cancel_at"]
+    assert 0.0 < frac < 0.9 and ticks >= 2 and temps, r["cancel_at"]
+    assert r["cancelled"] == [True, True, True, 0, ["keep_mask.exr"], "an older bake"]
+    assert r["op_AUTO"] == ["glsl", ["op_mask.png"]]
+    assert r["op_NUMPY"] == ["numpy", ["op_mask.png"]]
+    reports = [line.rsplit(", ", 1)[-1] for line in (proc.stdout + proc.stderr).splitlines()
+               if "PPTBF: baked 1 file (64x64, png 16-bit)" in line]
+    assert reports == ["backend glsl", "backend numpy"]      # the operator says which baked
+    assert r["after_reject"]
+    assert r["failed"] == [True, True, True, "None", []]
+    kind, msg = r["fallback"][2][0]
+    assert r["fallback"][:2] == ["BakeJob", "numpy"] and kind == ["WARNING"]
+    assert msg.startswith("PPTBF: the GPU bake failed (") and "\n" not in msg
+    assert r["fallback"][3] == want
+    assert "Traceback" not in proc.stderr

@@ -1,12 +1,13 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Add-on preferences: resolution and renderer of the PPTBF Texture node's preview image."""
+"""Add-on preferences: resolution and renderer of the PPTBF Texture node's preview image, and
+the backend of the panel's bake."""
 
 from __future__ import annotations
 
 import bpy
 
-__all__ = ["PPTBFPreferences", "ADDON_ID", "preview_resolution", "preview_backend", "get",
-           "register", "unregister"]
+__all__ = ["PPTBFPreferences", "ADDON_ID", "preview_resolution", "preview_backend", "bake_backend",
+           "get", "register", "unregister"]
 
 # The extension's package (``bl_ext.<repository>.pptbf``, or ``pptbf`` when imported directly).
 ADDON_ID = __package__.rsplit(".addon.blender", 1)[0] if __package__ else "pptbf"
@@ -47,11 +48,26 @@ class PPTBFPreferences(bpy.types.AddonPreferences):
         update=_on_resolution,
     )
 
+    bake_backend: bpy.props.EnumProperty(
+        name="Bake Backend",
+        description="What evaluates the maps of the Bake operator",
+        items=[
+            ('AUTO', "Auto (GPU where available)", "The GLSL version of the PPTBF in Blender's "
+             "GPU module, band by band in the main thread (the interface stays usable); the "
+             "numpy reference in a background thread where no GPU context exists, or when the "
+             "GPU fails"),
+            ('NUMPY', "CPU (numpy)", "The numpy reference in a background thread (slower; "
+             "bit-identical to the command line's numpy bake)"),
+        ],
+        default='AUTO',
+    )
+
     def draw(self, context):
         layout = self.layout
         layout.use_property_split = True
         layout.prop(self, "preview_resolution")
         layout.prop(self, "preview_backend")
+        layout.prop(self, "bake_backend")
 
 
 def get():
@@ -73,6 +89,11 @@ def preview_resolution() -> int:
 def preview_backend() -> str:
     prefs = get()
     return getattr(prefs, "preview_backend", "AUTO") if prefs is not None else "AUTO"
+
+
+def bake_backend() -> str:
+    prefs = get()
+    return getattr(prefs, "bake_backend", "AUTO") if prefs is not None else "AUTO"
 
 
 def register():

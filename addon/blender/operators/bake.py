@@ -1,14 +1,20 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """``pptbf.bake``: bake the maps of a PPTBF node to image files with ``addon.core.bake``.
 
-* In the UI (``INVOKE_DEFAULT``, the panel's Bake button) the operator is **modal**: the
-  engine runs in a worker thread (:class:`BakeJob`; it imports no bpy and evaluates band
-  by band, calling its progress and cancel hooks between bands) and a window timer polls
-  it: progress bar (``window_manager.progress_*``), status-bar text, **Esc** or
-  **right-click** cancels (the engine's atomic writes leave no file behind).
+* In the UI (``INVOKE_DEFAULT``, the panel's Bake button) the operator is **modal**. Where
+  Blender's GPU module can run (:func:`gpu_backend`: the preference "Bake Backend" is Auto
+  and a GPU context exists) the engine's ``iter_bake`` runs with the GLSL evaluator in the
+  main thread (:class:`GpuBakeJob`): each window-timer tick advances it band by band for
+  about :data:`TICK_BUDGET_S`, as the preview does. Otherwise -- and when the GPU fails
+  (shader rejected, no context), with a one-line warning -- the numpy engine runs in a
+  worker thread (:class:`BakeJob`) that the timer polls. Both show the progress bar
+  (``window_manager.progress_*``) and status-bar text; **Esc** or **right-click** cancels
+  (the engine's atomic writes leave no file behind).
 * From scripts (``bpy.ops.pptbf.bake(...)``, ``EXEC_DEFAULT``) and in background mode
-  (``blender -b``, the bpy module) it runs synchronously and reports (progress lines on
-  stdout in background mode).
+  (``blender -b``, the bpy module) it runs synchronously (:func:`bake_now`: the same choice
+  of backend) and reports (progress lines on stdout in background mode).
+
+The report names the backend that baked (``backend glsl`` / ``backend numpy``).
 
 Afterwards the files can be loaded into ``bpy.data.images`` as Non-Color data
 (``load_images``). ``last_result`` holds the engine's ``BakeResult`` of the last bake.
@@ -16,20 +22,30 @@ Afterwards the files can be loaded into ``bpy.data.images`` as Non-Color data
 
 from __future__ import annotations
 
+import functools
 import os
 import sys
 import threading
+import time
 
 import bpy
 from bpy.app.handlers import persistent
 
 from ...core import bake as engine
 from ...core.errors import OutputError, ParamError
+from .. import gpu_glsl, preferences
 from .. import params as P
 from .common import NodeTarget, one_line
 
-__all__ = ["PPTBF_OT_bake", "BakeJob", "BakeRequest", "build_request", "bake_settings_annotations",
-           "FILE_FORMATS", "last_result", "running_jobs", "CLASSES"]
+__all__ = ["PPTBF_OT_bake", "BakeJob", "GpuBakeJob", "BakeRequest", "build_request",
+           "bake_settings_annotations", "gpu_backend", "new_job", "fallback", "bake_now",
+           "FILE_FORMATS", "last_result", "running_jobs", "CLASSES", "TICK_BUDGET_S"]
+
+TICK_BUDGET_S = 0.05        # GPU work per timer tick (the preview's budget): the UI stays live
+GPU_TIMER_S = 0.01          # timer step of the GPU path (the event loop runs in between)
+POLL_TIMER_S = 0.1          # timer step of the worker path (it only polls)
+# errors of the request or the disk: reported as they are (a GPU failure falls back instead)
+_BAKE_ERRORS = (engine.BakeError, OutputError, ParamError, OSError)
 
 # identifier -> (engine format, depth, label, description)
 FILE_FORMATS = {
@@ -228,21 +244,27 @@ class BakeJob:
     def cancel(self):
         self._cancel.set()
 
-    def run(self):
+    def _engine_args(self) -> dict:
         r = self.request
+        return dict(params=r.params, size=r.size, outputs=r.outputs, out_dir=r.folder,
+                    template=r.template, fmt=r.fmt, depth=r.depth, seamless=r.seamless,
+                    progress=self._progress, cancel=self._cancel.is_set, name=r.name,
+                    aa_samples=r.aa_samples)
+
+    def _end(self):
+        self.done = True
+        with _jobs_lock:
+            _jobs.discard(self)
+
+    def run(self):
         try:
-            self.result = engine.bake(
-                r.params, r.size, r.outputs, r.folder, template=r.template, fmt=r.fmt,
-                depth=r.depth, seamless=r.seamless, progress=self._progress,
-                cancel=self._cancel.is_set, name=r.name, aa_samples=r.aa_samples)
+            self.result = engine.bake(**self._engine_args(), backend="numpy")
         except engine.BakeCancelled:
             self.cancelled = True
         except Exception as ex:     # reported by the operator, on one line
             self.error = ex
         finally:
-            self.done = True
-            with _jobs_lock:
-                _jobs.discard(self)
+            self._end()
         return self
 
     def start(self):
@@ -256,6 +278,115 @@ class BakeJob:
         if self._thread is not None:
             self._thread.join(timeout)
         return self.done
+
+
+class GpuBakeJob(BakeJob):
+    """The same bake on the GPU, in the main thread: ``iter_bake`` with Blender's GLSL
+    evaluator (``evaluator_cls``), advanced by :meth:`step` band by band for about a time
+    budget, so that a window timer spreads it over event-loop ticks.
+
+    :meth:`cancel` closes the engine's generator at once (its files are removed). When the
+    GPU fails before the end (shader rejected, no context, a read-back error), ``gpu_error``
+    holds the reason on one line, nothing is written, and the caller bakes with numpy
+    instead (:func:`fallback`); request and disk errors stay ``error`` as with numpy.
+    """
+
+    def __init__(self, request: BakeRequest, evaluator_cls, on_progress=None):
+        super().__init__(request, on_progress)
+        self.gpu_error = None
+        self.ticks = 0          # calls of step() that did work
+        backend = functools.partial(evaluator_cls, band_pixels=_gpu_band_pixels(request.size))
+        try:
+            self._steps = engine.iter_bake(**self._engine_args(), backend=backend)
+        except Exception as ex:     # the request (checked again by the engine): as numpy's
+            self._steps, self.error, self.done = None, ex, True
+
+    def start(self):
+        """Register as running (the timer then calls :meth:`step`)."""
+        if not self.done:
+            with _jobs_lock:
+                _jobs.add(self)
+        return self
+
+    def step(self, budget_s=TICK_BUDGET_S) -> bool:
+        """Advance by bands for about ``budget_s`` seconds (at least one band; None: to the
+        end). Returns ``done``."""
+        if self.done:
+            return True
+        self.ticks += 1
+        end = None if budget_s is None else time.perf_counter() + budget_s
+        try:
+            while True:
+                next(self._steps)
+                if end is not None and time.perf_counter() >= end:
+                    return False
+        except StopIteration as stop:
+            self.result = stop.value
+        except engine.BakeCancelled:
+            self.cancelled = True
+        except _BAKE_ERRORS as ex:
+            self.error = ex
+        except Exception as ex:     # the GPU failed: numpy takes over (nothing was written)
+            self.gpu_error = f"{type(ex).__name__}: {one_line(ex)}"
+        self._end()
+        return True
+
+    def run(self):
+        self.step(None)
+        return self
+
+    def cancel(self):
+        self._cancel.set()      # (if a step is running, the engine stops before its next band)
+        if not self.done:
+            try:
+                self._steps.close()     # GeneratorExit in the engine: temporary files removed
+            except ValueError:
+                return                  # the generator is running: the cancel hook stops it
+            self.cancelled = True
+            self._end()
+
+
+def _gpu_band_pixels(size: int) -> int:
+    """Pixels per engine band on the GPU: about one tick's work at this GPU's measured rate,
+    at most the engine's default band (the band's numpy work -- histogram, file rows -- runs
+    in the main thread too), in whole rows of work groups (a partial group row is computed
+    and thrown away)."""
+    local = gpu_glsl.LOCAL
+    pixels = min(gpu_glsl.band_pixels_for(TICK_BUDGET_S), engine.TILE_PIXELS)
+    return max(local, pixels // size // local * local) * size
+
+
+def gpu_backend():
+    """Blender's GPU evaluator class when a bake may run on it now (preference Auto, main
+    thread, a GPU context), else None (numpy in a worker thread)."""
+    if preferences.bake_backend() == 'NUMPY':
+        return None
+    cls = getattr(gpu_glsl, "BlenderGpuEvaluator", None)
+    return cls if cls is not None and gpu_glsl.available() else None
+
+
+def new_job(request: BakeRequest, on_progress=None) -> BakeJob:
+    """The job of ``request`` on the backend the preference and the context allow."""
+    cls = gpu_backend()
+    if cls is not None:
+        return GpuBakeJob(request, cls, on_progress)
+    return BakeJob(request, on_progress)
+
+
+def fallback(job: GpuBakeJob, report) -> BakeJob:
+    """After a GPU failure: the numpy job of the same request, the reason ``report``-ed."""
+    report({'WARNING'}, f"PPTBF: the GPU bake failed ({job.gpu_error}); baking with numpy "
+                        f"on the CPU")
+    return BakeJob(job.request, job.on_progress)
+
+
+def bake_now(request: BakeRequest, report, on_progress=None) -> BakeJob:
+    """Bake ``request`` synchronously (scripts, background mode): GPU or numpy as
+    :func:`new_job` chooses, numpy again after a GPU failure. Returns the finished job."""
+    job = new_job(request, on_progress).run()
+    if getattr(job, "gpu_error", None):
+        job = fallback(job, report).run()
+    return job
 
 
 def cancel_all(timeout=30.0):
@@ -321,7 +452,7 @@ def _summary(result, req) -> str:
     depth = result.depth if isinstance(result.depth, str) else f"{result.depth}-bit"
     parts = [f"PPTBF: baked {len(result.files)} file{'s' * (len(result.files) != 1)} "
              f"({result.size}x{result.size}, {result.format} {depth}) to {req.folder} "
-             f"in {result.seconds:.1f} s"]
+             f"in {result.seconds:.1f} s, backend {result.backend}"]
     if result.seamless and result.moved:
         parts.append("seamless: moved " + ", ".join(
             f"{k} {float(a):.6g} -> {float(b):.6g}" for k, (a, b) in result.moved.items()))
@@ -413,7 +544,7 @@ class PPTBF_OT_bake(NodeTarget, bpy.types.Operator):
             def on_progress(f, _m):
                 wm.progress_update(f)
         try:
-            job = BakeJob(req, on_progress).run()
+            job = bake_now(req, self.report, on_progress)
         finally:
             if not bpy.app.background:
                 wm.progress_end()
@@ -430,20 +561,29 @@ class PPTBF_OT_bake(NodeTarget, bpy.types.Operator):
         if req is None:
             return {'CANCELLED'}
         self._request = req
-        self._job = BakeJob(req).start()
+        self._job = new_job(req).start()
         wm = context.window_manager
-        self._timer = wm.event_timer_add(0.1, window=context.window)
+        self._set_timer(context)
         wm.progress_begin(0.0, 1.0)
         wm.modal_handler_add(self)
         self._status(context)
         return {'RUNNING_MODAL'}
+
+    def _set_timer(self, context):
+        """The window timer: fast steps for GPU bands, slow polls of a worker thread."""
+        wm = context.window_manager
+        if self._timer is not None:
+            wm.event_timer_remove(self._timer)
+        step = GPU_TIMER_S if isinstance(self._job, GpuBakeJob) else POLL_TIMER_S
+        self._timer = wm.event_timer_add(step, window=context.window)
 
     def _status(self, context):
         job = self._job
         if self._cancelling:
             text = f"PPTBF bake {job.request.name}: cancelling..."
         else:
-            text = (f"PPTBF bake {job.request.name}: {int(job.fraction * 100)}% "
+            where = " on the GPU" if isinstance(job, GpuBakeJob) else ""
+            text = (f"PPTBF bake {job.request.name}{where}: {int(job.fraction * 100)}% "
                     f"{job.message} (Esc to cancel)")
         ws = getattr(context, "workspace", None)
         if ws is not None:
@@ -475,6 +615,11 @@ class PPTBF_OT_bake(NodeTarget, bpy.types.Operator):
             return {'RUNNING_MODAL'}
         if event.type != 'TIMER':
             return {'PASS_THROUGH'}
+        if isinstance(job, GpuBakeJob):
+            job.step(TICK_BUDGET_S)
+            if job.gpu_error:
+                self._job = job = fallback(job, self.report).start()
+                self._set_timer(context)
         if not job.done:
             context.window_manager.progress_update(job.fraction)
             self._status(context)
