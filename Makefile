@@ -22,12 +22,13 @@ SYSTEM_PACKAGES := glslang-tools libegl1 libgl1 libgl1-mesa-dri libegl-mesa0 lib
 
 DEMO_PRESETS = cells bricks hexagons
 
-.PHONY: help venv venv-lts system-deps test test-fast test-lts demo gallery bench build validate clean distclean
+.PHONY: help venv venv-lts system-deps test test-fast fuzz test-lts demo gallery bench build validate clean distclean
 
 help:
 	@echo "make demo       bake a few presets (mask + raw PPTBF, 512 px PNG) into ./out"
 	@echo "make test       full test suite (installs .venv and Debian packages when missing)"
 	@echo "make test-fast  tests not marked slow"
+	@echo "make fuzz       property-based tests, random seeds, long profile (PPTBF_FUZZ=long)"
 	@echo "make test-lts   node, OSL, bake, panel and register tests with Blender 4.5 LTS (.venv-lts)"
 	@echo "make bench      benchmarks"
 	@echo "make build      extension zip into ./dist"
@@ -73,6 +74,10 @@ test: venv system-deps
 
 test-fast: venv system-deps
 	$(PY) -m pytest -q -m "not slow" tests
+
+# property-based tests with random seeds and many more examples (CI runs them derandomized)
+fuzz: venv system-deps
+	PPTBF_FUZZ=long $(PY) -m pytest -q tests/test_fuzz.py
 
 test-lts: venv-lts system-deps
 	$(PY_LTS) -c "import bpy; print('Blender', bpy.app.version_string)"

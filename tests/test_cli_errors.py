@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from addon import cli
+from addon.core.evaluators import Evaluator
 from addon.core import image_io
 from addon.core.params_io import write_paper
 from addon.core.schema import defaults
@@ -127,7 +128,7 @@ def test_bad_arguments(tmp_path):
          "--threshold: field 'threshold': value 1.5 outside [0, 1]"),
         (["render", p, "--size", 8, "--out", out, "--threshold", "nan"], "field 'threshold'"),
         (["render", p, "--size", 8, "--out", tmp_path / "o.jpg"], "unsupported format '.jpg'"),
-        (["render", p, "--size", 8, "--out", tmp_path / "no" / "o.npz"], "does not exist"),
+        (["render", p, "--size", 8, "--out", tmp_path / "p.txt" / "o.npz"], "is not a folder"),
         (["render", p, "--size", 8, "--out", out, "--tables", tmp_path / "none"],
          "tables folder does not exist"),
         (["frobnicate"], "invalid choice"),
@@ -161,30 +162,38 @@ def test_help_and_no_command():
 # ------------------------------------------------------------------ argument handling (fake)
 
 class FakeBackend:
+    """An evaluator class standing in for every backend: records what the CLI asks of it."""
+
     def __init__(self):
         self.calls = []
+        rec = self
 
-    def __call__(self, params, size, domain="uv", tables=None):
-        self.calls.append((params, size, domain, tables))
-        j, i = np.mgrid[0:size, 0:size].astype(np.float32)
-        pptbf = (i + np.float32(size) * j) / np.float32(size * size)   # increasing in C order
-        random = np.full((size, size), 0.25, np.float32)
-        return {"pptbf": pptbf.astype(np.float32), "random": random}
+        class Fake(Evaluator):
+            name = "fake"
+
+            def grid(self, size, j0, j1, offset=0.0):
+                rec.calls.append((self.params, size, float(self.zoom), self.tables, offset))
+                j, i = np.mgrid[j0:j1, 0:size].astype(np.float32)
+                pptbf = (i + np.float32(size) * j) / np.float32(size * size)  # increasing, C order
+                return pptbf.astype(np.float32), np.full(pptbf.shape, 0.25, np.float32)
+
+        self.cls = Fake
 
 
 @pytest.fixture
 def fake(monkeypatch):
+    from addon import backends
     backend = FakeBackend()
-    monkeypatch.setitem(cli.BACKENDS, "numpy", lambda: backend)
+    monkeypatch.setattr(backends, "resolve", lambda name: (backend.cls, "fake"))
     return backend
 
 
 def test_backends_defined_in_one_place():
-    assert list(cli.BACKENDS)[0] == "numpy"
+    from addon import backends
     parser = cli.build_parser()
     render = parser._subparsers._group_actions[0].choices["render"]
     (backend,) = [a for a in render._actions if a.dest == "backend"]
-    assert tuple(backend.choices) == tuple(cli.BACKENDS) and backend.default == "numpy"
+    assert tuple(backend.choices) == backends.NAMES and backend.default == "auto"
 
 
 def test_render_npz_with_fake_backend(fake, tmp_path, capsys):
@@ -192,8 +201,9 @@ def test_render_npz_with_fake_backend(fake, tmp_path, capsys):
     write_paper(p, dict(defaults(), threshold=0.3))
     out = tmp_path / "o.npz"
     assert cli.main(["render", str(p), "--size", "16", "--out", str(out)]) == 0
-    (params, size, domain, tables), = fake.calls
-    assert size == 16 and domain == "uv" and tables.name == "project"
+    (params, size, zoom, tables, offset), = fake.calls
+    assert size == 16 and zoom == 400 / params["resolution"] and tables.name == "project"
+    assert offset == 0.0     # render: the reference sampler (i/N, j/N)
     assert params["threshold"] == pytest.approx(0.3)
     with np.load(out) as z:
         assert z["pptbf"].dtype == np.float32 and z["pptbf"].shape == (16, 16)
@@ -213,8 +223,9 @@ def test_render_options_with_fake_backend(fake, tmp_path, shared_dir):
     tabs = shared_dir / "reference" / "tables"
     assert cli.main(["render", str(p), "--size", "20", "--domain", "paper", "--tables", str(tabs),
                      "--threshold-rule", "paper", "--threshold", "0.6", "--out", str(out)]) == 0
-    (params, size, domain, tables), = fake.calls
-    assert (size, domain) == (20, "paper") and tables.perm[0] == 673
+    (params, size, zoom, tables, offset), = fake.calls
+    assert (size, zoom) == (20, np.float32(20) / np.float32(params["resolution"]))
+    assert tables.perm[0] == 673
     with np.load(out) as z:
         expect, _ = binary_paper(z["pptbf"], np.float32(0.6))
         assert np.array_equal(z["binary"], expect)
@@ -240,14 +251,153 @@ def test_render_image_outputs_with_fake_backend(fake, tmp_path):
 
 
 def test_backend_failure_is_one_line(monkeypatch, tmp_path, capsys):
+    from addon import backends
+
     def missing():
         raise ImportError("no module named evaluator")
-    monkeypatch.setitem(cli.BACKENDS, "numpy", missing)
+    monkeypatch.setitem(backends._LOADERS, "numpy", missing)
     p = tmp_path / "p.txt"
     write_paper(p, defaults())
     with pytest.raises(SystemExit) as ei:
-        cli.main(["render", str(p), "--size", "4", "--out", str(tmp_path / "o.npz")])
+        cli.main(["render", str(p), "--size", "4", "--out", str(tmp_path / "o.npz"),
+                  "--backend", "numpy"])
     assert ei.value.code == 2
     err = capsys.readouterr().err.splitlines()
     assert len(err) == 1 and "backend 'numpy' is not available" in err[0]
     assert not (tmp_path / "o.npz").exists()
+
+
+# ------------------------------------------------- issue 10: tracebacks, unclear errors, names
+
+def _preset_json(params_text: str) -> str:
+    return ('{"format": "pptbf-preset", "version": 1, "parameters": ' + params_text + "}")
+
+
+def _defaults_with(name, raw) -> str:
+    import json
+    body = json.dumps(defaults())
+    return body.replace(f'"{name}": {json.dumps(defaults()[name])}', f'"{name}": {raw}', 1)
+
+
+def test_huge_json_integer_is_out_of_range(tmp_path):
+    p = tmp_path / "big.json"
+    p.write_text(_preset_json(_defaults_with("jittering", "1" + "0" * 400)))
+    line = _assert_one_line_error(_run("render", p, "--size", "4", "--out", tmp_path / "o.npz"),
+                                  str(p), "field 'jittering'", "outside the float32 range")
+    assert len(line) < 200
+    p.write_text(_preset_json(_defaults_with("resolution", "-1" + "0" * 400)))
+    _assert_one_line_error(_run("render", p, "--size", "4", "--out", tmp_path / "o.npz"),
+                           str(p), "field 'resolution'", "<integer of 401 digits> outside [1, 1000]")
+
+
+def test_deeply_nested_preset(tmp_path):
+    p = tmp_path / "deep.json"
+    p.write_text(_preset_json("[" * 100000 + "]" * 100000))
+    _assert_one_line_error(_run("bake", "--params", p, "--size", "4", "--outputs", "mask",
+                                "--out", tmp_path / "o"), str(p), "nested too deeply")
+    assert not (tmp_path / "o").exists()
+
+
+def test_empty_preset_name(tmp_path):
+    _assert_one_line_error(_run("bake", "--preset", "", "--size", "4", "--outputs", "mask",
+                                "--out", tmp_path / "o"), "--preset: invalid preset name ''")
+
+
+def test_huge_token_gives_a_short_error(tmp_path):
+    """A 6 MB token (the issue's 60 MB works the same way) is cut in the error line."""
+    tok = "7" * 3_000_000 + "x" * 3_000_000
+    p = _paper(tmp_path, _with(9, tok))
+    line = _assert_one_line_error(_run("render", p, "--size", "4", "--out", tmp_path / "o.npz"),
+                                  f"{p}:2: field 'window_arity' (#9): value '777", "is too long (6000000 characters)")
+    assert len(line) < 300
+    j = tmp_path / "key.json"
+    j.write_text('{"format": "pptbf-preset", "version": 1, "' + "k" * 1_000_000 + '": 1, '
+                 '"parameters": {}}')
+    line = _assert_one_line_error(_run("render", j, "--size", "4", "--out", tmp_path / "o.npz"),
+                                  str(j), "unknown key 'kkk")
+    assert len(line) < 400
+
+
+def test_job_preset_error_names_the_job(tmp_path):
+    import json
+    jf = tmp_path / "jobs.json"
+    jf.write_text(json.dumps([{"preset": 5, "size": 4, "outputs": "mask", "out": "o"}]))
+    proc = _run("bake", "--jobs", jf)
+    lines = proc.stderr.splitlines()
+    assert proc.returncode == 2 and len(lines) == 2, proc.stderr
+    assert lines[0].startswith("pptbf: error: job 1 (5): 'preset': preset '5' not found"), lines[0]
+    assert "--preset" not in lines[0]
+    assert lines[1] == "pptbf: error: 1 of 1 jobs failed (job 1)"
+
+
+def _bake(tmp_path, *args):
+    out = tmp_path / "o"
+    proc = _run("bake", *args, "--size", "8", "--backend", "numpy", "--format", "png",
+                "--out", out, "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    return sorted(os.listdir(out))
+
+
+def test_output_names(tmp_path):
+    assert _bake(tmp_path / "a", "--preset", "bricks.json", "--outputs", "mask") == ["bricks_mask.png"]
+    # coverages that differ get different labels (1e-9 was '_000', the label of 0)
+    assert _bake(tmp_path / "b", "--preset", "bricks", "--outputs", "mask_aa@1e-9,mask_aa@0") == \
+        ["bricks_mask_aa_000.png", "bricks_mask_aa_0000000001.png"]
+    # a control character of a file name does not reach the output's name
+    src = tmp_path / "br\x01icks.json"
+    src.write_bytes((REPO / "presets" / "bricks.json").read_bytes())
+    assert _bake(tmp_path / "c", "--params", src, "--outputs", "mask") == ["br_icks_mask.png"]
+    _assert_one_line_error(_run("bake", "--preset", "bricks", "--name", "a\x07b", "--size", "8",
+                                "--outputs", "mask", "--out", tmp_path / "d"),
+                           "control character", "'a\\x07b'")
+    assert not (tmp_path / "d").exists()
+
+
+def _limit_file_size(limit):
+    def pre():
+        import resource
+        import signal
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)   # a write past the limit: EFBIG instead
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+    return pre
+
+
+def test_write_failure_names_the_file(tmp_path):
+    """A write that fails part way (file-size limit: EFBIG, like a full disk's ENOSPC) names
+    the scratch file's folder or the output file, and leaves nothing behind."""
+    env = dict(os.environ)
+    env.pop("PYTHONPATH", None)
+    out = tmp_path / "o"
+    base = [sys.executable, "-m", "addon", "bake", "--preset", "bricks", "--size", "256",
+            "--backend", "numpy", "--out", str(out), "--quiet"]
+    for outputs, fmt, where in (("mask", "png", "scratch file in '{out}'"),
+                                ("pptbf", "exr", "cannot write '{out}/bricks_pptbf.exr'"),
+                                ("pptbf", "tif", "cannot write '{out}/bricks_pptbf.tif'")):
+        depth = "8" if fmt == "png" else "float"
+        proc = subprocess.run(base + ["--outputs", outputs, "--format", fmt, "--depth", depth],
+                              cwd=str(REPO),
+                              env=env, capture_output=True, text=True, timeout=120,
+                              preexec_fn=_limit_file_size(20_000))
+        _assert_one_line_error(proc, where.format(out=out))
+        assert not out.exists() or os.listdir(out) == []
+
+
+def test_full_disk_names_the_file(tmp_path):
+    """A real full disk (a 256 KiB tmpfs; skipped where mounting is not allowed)."""
+    mnt = tmp_path / "small"
+    mnt.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(mnt)],
+                      capture_output=True).returncode != 0:
+        pytest.skip("cannot mount a tmpfs here")
+    try:
+        (mnt / "fill").write_bytes(b"\0" * 258_048)   # 4 KiB left
+        out = mnt / "o"
+        for outputs, fmt, where in (("mask", "png", f"scratch file in '{out}'"),
+                                    ("random", "png", f"cannot write '{out}/cells_random.png'")):
+            proc = _run("bake", "--preset", "cells", "--size", "512", "--backend", "numpy",
+                        "--outputs", outputs, "--format", fmt, "--depth", "16", "--out", out,
+                        "--quiet")
+            _assert_one_line_error(proc, where, "No space left on device")
+            assert not out.exists() or os.listdir(out) == []
+    finally:
+        subprocess.run(["umount", str(mnt)], capture_output=True)

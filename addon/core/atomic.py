@@ -9,11 +9,20 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import secrets
 
 from .errors import OutputError
 
-__all__ = ["atomic_target", "write_bytes_atomic", "temp_name_for"]
+__all__ = ["atomic_target", "write_bytes_atomic", "temp_name_for", "remove_stale", "pid_alive"]
+
+# The hidden files a run of this process leaves only if it is killed: atomic temporaries
+# (temp_name_for), the bake's scratch file and its folder probe. Group 1 is the writer's PID.
+STALE_PATTERNS = (
+    re.compile(r"^\..+\.(\d+)-[0-9a-f]{8}\.tmp(\.[A-Za-z0-9]+)?$"),
+    re.compile(r"^\.pptbf-bake-(\d+)-[0-9a-f]{8}\.scratch$"),
+    re.compile(r"^\.pptbf-probe-(\d+)-[0-9a-f]{8}$"),
+)
 
 
 def temp_name_for(path) -> str:
@@ -77,3 +86,80 @@ def write_bytes_atomic(path, data: bytes) -> None:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
+
+
+@contextlib.contextmanager
+def signals_deferred():
+    """Hold SIGINT/SIGTERM/SIGHUP back for a few renames that must happen all or none."""
+    import signal
+    sigs = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
+    try:
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
+    except (AttributeError, OSError, ValueError):   # no pthread_sigmask (Windows)
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+@contextlib.contextmanager
+def stderr_silenced():
+    """fd 2 to /dev/null: closing an aborted file makes libpng print 'No IDATs written'."""
+    try:
+        saved = os.dup(2)
+    except OSError:
+        yield
+        return
+    try:
+        null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(null, 2)
+        os.close(null)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
+def pid_alive(pid: int) -> bool:
+    """Whether a process ``pid`` exists (on this machine); unknown counts as alive."""
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, OSError):
+        return True   # exists but not ours, or cannot tell: keep its files
+    return True
+
+
+def remove_stale(folder) -> list:
+    """Remove the temporaries and scratch files of dead processes in ``folder``.
+
+    A file is stale when its name has one of ``STALE_PATTERNS`` and the PID in it is
+    not a running process (a PID reused since then keeps its file: never wrong, only
+    late). Returns the names removed; files that cannot be removed are left alone.
+    """
+    me = os.getpid()
+    removed = []
+    try:
+        names = os.listdir(folder)
+    except OSError:
+        return removed
+    for name in names:
+        for pat in STALE_PATTERNS:
+            m = pat.match(name)
+            if m is None:
+                continue
+            pid = int(m.group(1)) if len(m.group(1)) < 12 else -1
+            path = os.path.join(folder, name)
+            if pid != me and not pid_alive(pid) and os.path.isfile(path) and not os.path.islink(path):
+                try:
+                    os.remove(path)
+                    removed.append(name)
+                except OSError:
+                    pass
+            break
+    return removed

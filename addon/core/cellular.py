@@ -282,7 +282,10 @@ def cellular_value(pts, kid, s0, rho0, qx, qy, kp):
         ds = length(Bsx - px, Bsy - py)
         db = length(Ctx - px, Cty - py)
         lc = kp.smoothness
-        if lc < F32(1):
+        if lc == F32(0):
+            # 0 * (1 - rE/ds) is skipped, as GLSL and OSL do: it only matters where d_s is 0/0
+            v = F32(1) - rE / lam_p
+        elif lc < F32(1):
             v = (F32(1) - lc) * (F32(1) - rE / lam_p) + lc * (F32(1) - rE / ds)
         elif lc < F32(2):
             v = (F32(2) - lc) * (F32(1) - rE / ds) + (lc - F32(1)) * (F32(1) - rE / db)

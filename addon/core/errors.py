@@ -10,6 +10,24 @@ the field, e.g.::
 
 from __future__ import annotations
 
+MAX_REASON = 600   # characters: an echoed 60 MB token must not make a 60 MB error line
+MAX_TOKEN = 40
+
+
+def clip(text: str, limit: int = MAX_REASON) -> str:
+    """``text`` cut to ``limit`` characters (marked with '...')."""
+    text = str(text)
+    return text if len(text) <= limit else text[:max(limit - 3, 0)] + "..."
+
+
+def token(value, limit: int = MAX_TOKEN) -> str:
+    """repr of a user's token for an error message, at most ``limit`` characters."""
+    if isinstance(value, str) and len(value) > 4 * limit:
+        value = value[:4 * limit]   # repr of a huge string is only cut after it was built
+    if isinstance(value, int) and value.bit_length() > 4 * limit:   # str() refuses > 4300 digits
+        return f"{'-' if value < 0 else ''}<integer of {int(value.bit_length() * 0.30103) + 1} digits>"
+    return clip(repr(value), limit)
+
 
 class ParamError(ValueError):
     """A bad parameter value or parameter file.
@@ -31,10 +49,10 @@ class ParamError(ValueError):
 
     def __init__(self, reason: str, *, file: str | None = None, line: int | None = None,
                  field: str | None = None, index: int | None = None):
-        self.reason = " ".join(str(reason).split())  # always one line
-        self.file = None if file is None else str(file)
+        self.reason = clip(" ".join(str(reason).split()))  # always one line, bounded
+        self.file = None if file is None else clip(" ".join(str(file).split()))
         self.line = line
-        self.field = field
+        self.field = None if field is None else clip(field, 2 * MAX_TOKEN)
         self.index = index
         super().__init__(self._format())
 
@@ -75,7 +93,7 @@ class OutputError(OSError):
 
     def __init__(self, message: str, path=None, errno_: int | None = None):
         super().__init__(errno_ if errno_ is not None else 0, message)
-        self.message = " ".join(str(message).split())
+        self.message = clip(" ".join(str(message).split()), 2 * MAX_REASON)
         self.path = None if path is None else str(path)
 
     def __str__(self) -> str:

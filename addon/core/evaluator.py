@@ -296,7 +296,9 @@ def _evaluate_chunk(kp: KernelParams, perm, noise, u, v, zoom, shift, period=Non
     if bomb not in (3, 4) and kp.window_shape == 0:
         with np.errstate(invalid="ignore", divide="ignore"):
             vv = np.where(wsum > 0, vv / wsum, vv)
-    vv = np.where(vv < 0, F32(0), vv).astype(F32)
+    # NaN (0/0 of a degenerate cell, spec §9.5) -> 0: llvmpipe compiles the final clamp to a max
+    # that drops NaN, so GLSL and OSL give 0 there; finite values are untouched (-0 stays -0)
+    vv = np.where((vv < 0) | np.isnan(vv), F32(0), vv).astype(F32)
     return vv, random
 
 

@@ -24,12 +24,13 @@ removed on failure; errors are ``OutputError`` naming the path.
 
 from __future__ import annotations
 
+import errno
 import io
 import os
 
 import numpy as np
 
-from .atomic import atomic_target
+from .atomic import atomic_target, stderr_silenced
 from .errors import OutputError
 
 __all__ = [
@@ -113,6 +114,36 @@ def _to_uint(path, a: np.ndarray, bits: int) -> np.ndarray:
     return np.rint(f * np.iinfo(dt).max).astype(dt)
 
 
+LOW_SPACE = 8 << 20   # bytes: below this much free space a written file is read back
+
+
+def check_written(tmp, path) -> None:
+    """Raise ``OutputError`` naming ``path`` if the disk filled up while ``tmp`` was written.
+
+    Some writers (OpenImageIO's PNG) report success for a file cut short by a full disk;
+    only when the folder is (nearly) full is the file decoded again to make sure.
+    """
+    try:
+        st = os.statvfs(os.path.dirname(os.path.abspath(tmp)))
+    except (OSError, AttributeError):
+        return
+    if st.f_bavail * st.f_frsize >= LOW_SPACE:
+        return
+    oiio = _oiio()
+    with stderr_silenced():   # libpng prints the read error of a truncated file itself
+        inp = oiio.ImageInput.open(tmp)
+        ok = False
+        if inp is not None:
+            try:
+                ok = inp.read_image(inp.spec().format) is not None
+            finally:
+                inp.close()
+        oiio.geterror()   # clear the reader's message
+    if not ok:
+        raise OutputError(f"cannot write '{path}': No space left on device (the file came out "
+                          f"truncated)", path, errno.ENOSPC)
+
+
 def _write_oiio(path, pixels: np.ndarray, fmt, channel_names, attributes=()):
     """Write (H, W, C) ``pixels`` (already flipped) with OpenImageIO, atomically."""
     oiio = _oiio()
@@ -137,6 +168,7 @@ def _write_oiio(path, pixels: np.ndarray, fmt, channel_names, attributes=()):
         if not ok or not closed:
             msg = msg or out.geterror() or "close failed"
             raise OutputError(f"cannot write '{path}': {msg.replace(tmp, path)}", path)
+        check_written(tmp, path)
 
 
 def write_exr(path, channels, half: bool = False) -> None:

@@ -35,7 +35,7 @@ from fractions import Fraction
 import numpy as np
 
 from .atomic import write_bytes_atomic
-from .errors import ParamError
+from .errors import ParamError, token as _tok
 from .schema import BY_NAME, NAMES, PARAMS, THRESHOLD, format_float32, validate, validate_value
 
 __all__ = [
@@ -48,7 +48,9 @@ PRESET_FORMAT = "pptbf-preset"
 PRESET_VERSION = 1
 _PRESET_KEYS = ("format", "version", "name", "description", "parameters")
 
-_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE]([+-]?\d+))?\Z")
+# unambiguous (no nested repetition), so a failing match is linear in the token's length
+_NUMBER = re.compile(r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE]([+-]?\d+))?\Z", re.ASCII)
+MAX_TOKEN_CHARS = 1000   # longer numbers are refused (exact parsing of them is quadratic)
 _NONFINITE = re.compile(r"[+-]?(?:nan|inf|infinity)\Z", re.IGNORECASE)
 _F32_MAX_HALF_ULP = Fraction(2) ** 128 - Fraction(2) ** 103   # values >= this round to inf
 
@@ -137,13 +139,16 @@ def _read_text(path) -> str:
 
 
 def _parse_value(p, token: str, file: str, line: int):
+    if len(token) > MAX_TOKEN_CHARS:
+        raise ParamError(f"value {_tok(token)} is too long ({len(token)} characters)",
+                         file=file, line=line, field=p.name, index=p.index)
     try:
         f = parse_float32(token)
     except NonFiniteError:
-        raise ParamError(f"value {token!r} is not a finite float32 number (NaN/inf)",
+        raise ParamError(f"value {_tok(token)} is not a finite float32 number (NaN/inf)",
                          file=file, line=line, field=p.name, index=p.index) from None
     except NotANumberError:
-        raise ParamError(f"value {token!r} is not a number", file=file, line=line,
+        raise ParamError(f"value {_tok(token)} is not a number", file=file, line=line,
                          field=p.name, index=p.index) from None
     if p.is_integer:
         value = int(math.trunc(float(f)))   # static_cast<int>(float), spec §1.1
@@ -235,28 +240,32 @@ def load_preset(path) -> dict:
     except _NonFiniteJSON as ex:
         raise ParamError(f"invalid JSON: {ex.args[0]} is not allowed (NaN/inf)",
                          file=name, line=_line_of_word(text, ex.args[0])) from None
+    except RecursionError:
+        raise ParamError("invalid JSON: nested too deeply", file=name) from None
     except _Duplicate as ex:
         key = ex.args[0]
         p = BY_NAME.get(key)
-        raise ParamError(f"duplicate key '{key}'", file=name, line=_key_line(text, key, 1),
+        raise ParamError(f"duplicate key {_tok(key)}", file=name, line=_key_line(text, key, 1),
                          field=None if p is None else p.name,
                          index=None if p is None else p.index) from None
+    except ValueError as ex:   # e.g. an integer of more than 4300 digits
+        raise ParamError(f"invalid JSON: {ex}", file=name) from None
     if not isinstance(doc, dict):
         raise ParamError(f"not a pptbf preset: expected a JSON object, found "
                          f"{type(doc).__name__}", file=name, line=1)
     for key in doc:
         if key not in _PRESET_KEYS:
-            raise ParamError(f"unknown key '{key}' (expected {', '.join(_PRESET_KEYS)})",
+            raise ParamError(f"unknown key {_tok(key)} (expected {', '.join(_PRESET_KEYS)})",
                              file=name, line=_key_line(text, key))
     for key in ("format", "version", "parameters"):
         if key not in doc:
             raise ParamError(f"not a pptbf preset: missing key '{key}'", file=name)
     if doc["format"] != PRESET_FORMAT:
-        raise ParamError(f"not a pptbf preset: 'format' is {doc['format']!r}, expected "
+        raise ParamError(f"not a pptbf preset: 'format' is {_tok(doc['format'])}, expected "
                          f"'{PRESET_FORMAT}'", file=name, line=_key_line(text, "format"))
     version = doc["version"]
     if type(version) is not int or version != PRESET_VERSION:
-        raise ParamError(f"unsupported preset version {version!r} (this program reads "
+        raise ParamError(f"unsupported preset version {_tok(version)} (this program reads "
                          f"version {PRESET_VERSION})", file=name,
                          line=_key_line(text, "version"))
     pname = doc.get("name")

@@ -28,7 +28,7 @@ from numbers import Integral, Real
 
 import numpy as np
 
-from .errors import ParamError
+from .errors import ParamError, token as _token
 
 __all__ = [
     "Param", "PARAMS", "THRESHOLD", "ALL_PARAMS", "BY_NAME", "NAMES", "FILE_NAMES",
@@ -229,7 +229,7 @@ def _describe(value) -> str:
         if math.isfinite(value):
             return format_float32(value)
         return repr(float(value))
-    return repr(value)
+    return _token(value)
 
 
 def validate_value(p: Param | str, value, source: str = "<params>", line: int | None = None):
@@ -241,7 +241,8 @@ def validate_value(p: Param | str, value, source: str = "<params>", line: int | 
                    source, line)
     if isinstance(value, (Integral, np.integer)):
         ivalue = int(value)
-        fvalue = float(ivalue)
+        # an integer beyond the float range (JSON 10**400) is out of every range, not an OverflowError
+        fvalue = float(ivalue) if abs(ivalue) < 2 ** 1000 else (math.inf if ivalue > 0 else -math.inf)
     else:
         fvalue = float(value)
         if math.isnan(fvalue) or math.isinf(fvalue):
@@ -254,16 +255,16 @@ def validate_value(p: Param | str, value, source: str = "<params>", line: int | 
             ivalue = int(fvalue)
         if p.kind == "enum":
             if ivalue not in p.choice_values:
-                raise _err(p, f"value {ivalue} is not one of the codes "
+                raise _err(p, f"value {_describe(ivalue)} is not one of the codes "
                               f"{p.choice_values[0]}..{p.choice_values[-1]}", source, line)
         elif not (p.min <= ivalue <= p.max):
-            raise _err(p, f"value {ivalue} outside [{_fmt_bound(p.min)}, {_fmt_bound(p.max)}]",
+            raise _err(p, f"value {_describe(ivalue)} outside [{_fmt_bound(p.min)}, {_fmt_bound(p.max)}]",
                        source, line)
         return ivalue
     with np.errstate(over="ignore"):
         f32 = np.float32(fvalue)
     if not np.isfinite(f32):
-        raise _err(p, f"value {value!r} is outside the float32 range", source, line)
+        raise _err(p, f"value {_token(value)} is outside the float32 range", source, line)
     lo, hi = np.float32(p.min), np.float32(p.max)   # compare in float32: '0.01' is accepted
     if not (lo <= f32 <= hi):
         raise _err(p, f"value {format_float32(f32)} outside [{_fmt_bound(p.min)}, "
@@ -283,7 +284,7 @@ def validate(params: dict, source: str = "<params>") -> dict:
                          f"{type(params).__name__}", file=source)
     for key in params:
         if key not in BY_NAME:
-            raise ParamError("unknown parameter", file=source, field=str(key))
+            raise ParamError("unknown parameter", file=source, field=_token(str(key)).strip("'\""))
     missing = [n for n in NAMES if n not in params]
     if missing:
         p = BY_NAME[missing[0]]
