@@ -273,6 +273,7 @@ class PPTBF_PT_node(_Base, bpy.types.Panel):
         row = layout.row(align=True)
         row.operator("pptbf.import_params", text="Import", icon='IMPORT')
         row.operator("pptbf.export_params", text="Export", icon='EXPORT')
+        layout.operator("pptbf.fit_image", text="Fit to Image", icon='IMAGE_DATA')
 
 
 class _GroupPanel(_Base):
@@ -352,7 +353,8 @@ class PPTBF_PT_bake(_Base, bpy.types.Panel):
         jobs = bake_op.running_jobs()
         if jobs:
             job = jobs[0]
-            layout.label(text=f"Baking {job.request.name}: {int(job.fraction * 100)}% "
+            where = " on the GPU" if isinstance(job, bake_op.GpuBakeJob) else ""
+            layout.label(text=f"Baking {job.request.name}{where}: {int(job.fraction * 100)}% "
                               f"(Esc to cancel)", icon='RENDER_STILL')
             _schedule_redraw()
         row = layout.row()

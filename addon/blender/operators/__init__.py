@@ -4,15 +4,16 @@
 * ``presets``       ``pptbf.preset_apply``, ``pptbf.preset_add``, ``pptbf.preset_remove``
 * ``import_export`` ``pptbf.import_params``, ``pptbf.export_params``
 * ``bake``          ``pptbf.bake``
+* ``fit``           ``pptbf.fit_image``
 """
 
 from __future__ import annotations
 
 import bpy
 
-from . import bake, import_export, presets
+from . import bake, fit, import_export, presets
 
-_MODULES = (presets, import_export, bake)
+_MODULES = (presets, import_export, bake, fit)
 _registered = []
 
 
