@@ -22,74 +22,19 @@ EXIT_ERROR = 2
 MAX_SIZE = 8192
 DOMAINS = ("uv", "paper")
 THRESHOLD_RULES = ("quantile", "paper")
+BACKEND_NAMES = ("auto", "numpy", "glsl", "osl")
 
 
-def _numpy_backend():
-    from .core import evaluator
-    return evaluator.render
+def _open_backend(name, params, zoom, tables, where="--backend"):
+    """``(evaluator, backend name)`` of ``backends.resolve(name)``; a one-line ParamError when
+    the backend cannot run here."""
+    from . import backends
+    try:
+        cls, chosen = backends.resolve(name)
+        return cls(params, zoom, tables), chosen
+    except backends.BackendUnavailable as ex:
+        raise ParamError(str(ex), file=where) from None
 
-
-def _osl_backend():
-    """Cycles bakes the OSL shader, in a bpy process of its own (see addon/blender/osl_bake.py)."""
-    import importlib.util
-    if importlib.util.find_spec("bpy") is None:
-        raise ImportError("the bpy module (Blender as a Python module) is not installed")
-
-    def render(params, size, domain="uv", tables=None):
-        import subprocess
-        import sys
-        import tempfile
-        from .core import params_io, tables as tables_mod
-        root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-        with tempfile.TemporaryDirectory(prefix="pptbf-osl-") as tmp:
-            pfile = os.path.join(tmp, "params.json")
-            params_io.write_preset(pfile, params, name="cli")
-            out = os.path.join(tmp, "out.npz")
-            scale = float(size) if domain == "paper" else 400.0
-            cmd = [sys.executable, "-m", "addon.blender.osl_bake", pfile, str(size), repr(scale), out]
-            if tables is not None and tables.name != "project":
-                tables_mod.write_tables(tmp, tables)
-                cmd.append(tmp)
-            proc = subprocess.run(cmd, cwd=root, capture_output=True, text=True)
-            if proc.returncode != 0:
-                tail = (proc.stderr.strip().splitlines() or ["no output"])[-1]
-                raise RuntimeError(f"OSL bake failed: {tail}")
-            with np.load(out) as data:
-                return {"pptbf": data["pptbf"], "random": data["random"]}
-    return render
-
-
-def _inside_blender() -> bool:
-    return "bpy" in sys.modules
-
-
-def _glsl_backend():
-    """The GLSL port: inside Blender (``blender -b``, a bpy-module script) in Blender's ``gpu``
-    module (addon/blender/gpu_glsl.py; background mode gets its GPU context from a 4x4
-    Workbench render); elsewhere in a standalone OpenGL context (moderngl + EGL; Mesa
-    llvmpipe here). ``PPTBF_GLSL=harness`` forces the standalone context."""
-    if _inside_blender() and os.environ.get("PPTBF_GLSL", "").lower() != "harness":
-        from .blender import gpu_glsl
-        gpu_glsl.ensure_context()
-
-        def render(params, size, domain="uv", tables=None):
-            return gpu_glsl.render(params, size, domain, tables)
-        render.backend_name = "glsl"
-        render.glsl_entry = "blender-gpu"
-        return render
-    from .gpu_harness import render_glsl
-    render_glsl.backend_name = "glsl"
-    render_glsl.glsl_entry = "moderngl"
-    return render_glsl
-
-
-# The one list of render backends: name -> loader returning
-# render(params, size, domain=..., tables=...) -> {"pptbf": ..., "random": ...}.
-BACKENDS = {
-    "numpy": _numpy_backend,
-    "osl": _osl_backend,
-    "glsl": _glsl_backend,
-}
 
 OUTPUTS_HELP = """\
 output format (by the extension of --out):
@@ -115,8 +60,13 @@ class _Parser(argparse.ArgumentParser):
         _fail(f"{message} (see '{self.prog} --help')")
 
 
+MAX_ERROR = 1000   # characters of an error line (a huge bad token must not flood the terminal)
+
+
 def _fail(message: str):
     msg = " ".join(str(message).split())
+    if len(msg) > MAX_ERROR:
+        msg = msg[:MAX_ERROR - 3] + "..."
     sys.stderr.write(f"{PROG}: error: {msg}\n")
     sys.stderr.flush()
     raise SystemExit(EXIT_ERROR)
@@ -166,6 +116,9 @@ size, outputs, out and optionally backend, seamless, format, depth, template,
 name, domain, tables, tile_rows, aa_samples (relative paths are relative to the
 jobs file). Every job is baked even when another fails; the exit status is 2 if
 any failed. See docs/baking.md.
+
+--scheduler tcp://HOST:PORT runs each job as a task on that Dask cluster; --scheduler
+local --workers N on a local one (paths on storage the workers share; docs/cluster.md).
 """
 
 JOB_FIELDS = ("preset", "params", "size", "outputs", "out", "backend", "seamless", "format",
@@ -195,8 +148,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="how the binary mask is made (default: quantile)")
     r.add_argument("--threshold", metavar="T",
                    help="target white fraction in [0, 1] (overrides the params' threshold)")
-    r.add_argument("--backend", choices=tuple(BACKENDS), default="numpy",
-                   help="evaluator (default: numpy)")
+    r.add_argument("--backend", choices=BACKEND_NAMES, default="auto",
+                   help="evaluator: auto (default: glsl where an OpenGL 4.3 context is "
+                        "available, else numpy), numpy, glsl or osl")
     r.add_argument("--out", required=True, metavar="OUT",
                    help="output file: " + ", ".join(FORMATS))
     r.set_defaults(func=cmd_render)
@@ -215,9 +169,10 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--size", type=_bake_size, metavar="N", help="output size N x N pixels")
     b.add_argument("--outputs", metavar="LIST", help="comma-separated outputs, e.g. "
                                                      "mask,mask@0.3,random")
-    b.add_argument("--out", metavar="DIR", help="output folder (must exist)")
+    b.add_argument("--out", metavar="DIR", help="output folder (created if missing)")
     b.add_argument("--backend", metavar="NAME", default=None,
-                   help="evaluator: numpy (default), osl or glsl where available")
+                   help="evaluator: auto (default: glsl where an OpenGL 4.3 context is "
+                        "available, else numpy), numpy, glsl or osl")
     b.add_argument("--seamless", action="store_true", default=None,
                    help="tileable maps: snap the parameters to the nearest periodic ones")
     b.add_argument("--format", metavar="FMT", default=None, help="exr (default), png or tif")
@@ -235,6 +190,11 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--aa-samples", type=int, choices=(2, 4), default=None,
                    help="mask_aa supersamples per axis (default 2)")
     b.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    b.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="with --jobs: run each job as a task on the Dask cluster at ADDRESS "
+                        "(tcp://HOST:8786), or 'local' for a local cluster (docs/cluster.md)")
+    b.add_argument("--workers", type=int, metavar="N", default=None,
+                   help="worker processes of --scheduler local (default: one per CPU)")
     b.set_defaults(func=cmd_bake)
 
     ls = sub.add_parser("presets", help="list the presets --preset finds (built-in and user)",
@@ -242,6 +202,8 @@ def build_parser() -> argparse.ArgumentParser:
                                     "PPTBF panel (the extension's user folder of every Blender "
                                     "version, newest first; $PPTBF_PRESETS folders first).")
     ls.set_defaults(func=cmd_presets)
+    from . import fit_cli
+    fit_cli.add_parsers(sub)          # fit, database (docs/fitting.md)
     return parser
 
 
@@ -251,9 +213,8 @@ def _check_output(path: str):
         raise OutputError(f"cannot write '{path}': unsupported format '{ext or '(none)'}' "
                           f"(use {', '.join(FORMATS)})", path)
     folder = os.path.dirname(path) or "."
-    if not os.path.isdir(folder):
-        why = "is not a folder" if os.path.exists(folder) else "does not exist"
-        raise OutputError(f"cannot write '{path}': '{folder}' {why}", path)
+    if os.path.exists(folder) and not os.path.isdir(folder):
+        raise OutputError(f"cannot write '{path}': '{folder}' is not a folder", path)
     if os.path.isdir(path):
         raise OutputError(f"cannot write '{path}': it is a folder", path)
     return ext
@@ -288,6 +249,15 @@ def output_arrays(ext: str, pptbf: np.ndarray, random: np.ndarray, binary: np.nd
     return {"binary": binary}   # .png
 
 
+def _params_source(text: str) -> str:
+    """A parameter file path, or -- when no such file exists and it looks like a name -- the
+    preset of that name (``render bricks``), by the same rule as ``--preset``."""
+    if os.path.exists(text) or os.sep in text or "/" in text:
+        return text
+    from .core import preset_paths
+    return preset_paths.find(text) or text
+
+
 def cmd_render(args) -> int:
     from .core import image_io, threshold as thr
     from .core.params_io import read_params
@@ -295,27 +265,26 @@ def cmd_render(args) -> int:
 
     out = os.fspath(args.out)
     ext = _check_output(out)
-    params = read_params(args.params)
+    params = read_params(_params_source(args.params))
     t = _threshold_value(args, params)
     tables = load_tables(args.tables) if args.tables else project_tables()
+    from .core.evaluator import domain_zoom
+    from .core.evaluators import render_grid
+    ev, backend = _open_backend(args.backend, params, domain_zoom(params, args.size, args.domain),
+                                tables)
     try:
-        render = BACKENDS[args.backend]()
-    except (ImportError, RuntimeError) as ex:   # not installed; no GPU context
-        raise ParamError(f"backend '{args.backend}' is not available ({ex})",
-                         file="--backend") from None
-    result = render(params, args.size, domain=args.domain, tables=tables)
-    pptbf = np.asarray(result["pptbf"], dtype=np.float32)
-    random = np.asarray(result["random"], dtype=np.float32)
-    if pptbf.shape != (args.size, args.size) or random.shape != pptbf.shape:
-        raise RuntimeError(f"backend '{args.backend}' returned shapes {pptbf.shape}, "
-                           f"{random.shape}; expected {(args.size, args.size)}")
+        result = render_grid(ev, args.size, 0.0)     # the reference sampler: (i/N, j/N)
+    finally:
+        ev.close()
+    pptbf, random = result["pptbf"], result["random"]
     if args.threshold_rule == "paper":
         binary = thr.binary_paper(pptbf, t)[0]
     else:
         binary = thr.binary_quantile(pptbf, t)
-    image_io.write_outputs(out, output_arrays(ext, pptbf, random, binary))
+    with _out_folder(os.path.dirname(out) or "."):
+        image_io.write_outputs(out, output_arrays(ext, pptbf, random, binary))
     white = float(np.count_nonzero(binary)) / binary.size
-    print(f"{PROG}: wrote {out} ({args.size}x{args.size}, {args.backend}, domain {args.domain}, "
+    print(f"{PROG}: wrote {out} ({args.size}x{args.size}, {backend}, domain {args.domain}, "
           f"{args.threshold_rule} threshold {t:.6g}: white fraction {white:.6f})")
     return 0
 
@@ -329,22 +298,23 @@ def preset_dirs() -> list:
     return preset_paths.preset_dirs()
 
 
-def find_preset(name: str) -> str:
+def find_preset(name: str, where: str = "--preset") -> str:
     """Path of preset NAME (built-in ``presets/NAME.json``, else a user preset of that file
-    stem or display name); ParamError listing the known ones."""
+    stem or display name); ParamError (located at ``where``) listing the known ones."""
     from .core import preset_paths
+    from .core.errors import token
     n = str(name).strip()
     if n.lower().endswith(".json"):
         n = n[:-5]
     if not n or any(sep in n for sep in ("/", "\\", os.sep)) or n in (".", ".."):
-        raise ParamError(f"invalid preset name {name!r} (a name like 'bricks'; use --params "
-                         f"for a file)", file="--preset")
+        raise ParamError(f"invalid preset name {token(name)} (a name like 'bricks'; use --params "
+                         f"for a file)", file=where)
     path = preset_paths.find(n)
     if path is not None:
         return path
     listing = ", ".join(sorted({stem for stem, _src, _p in preset_paths.list_presets()})) or "none"
-    raise ParamError(f"preset '{n}' not found in {', '.join(preset_dirs())} (available: {listing})",
-                     file="--preset")
+    raise ParamError(f"preset {token(n)} not found in {', '.join(preset_dirs())} (available: "
+                     f"{listing})", file=where)
 
 
 def cmd_presets(args) -> int:
@@ -362,21 +332,12 @@ class _JobError(Exception):
 
 
 def _bake_backend(name):
-    """'numpy' or the render function of a BACKENDS entry; clear error when unavailable."""
-    n = "numpy" if name is None else str(name).strip().lower()
-    if n == "numpy":
-        return "numpy", "numpy"
-    known = ("numpy", "osl", "glsl")
-    if n not in BACKENDS:
-        if n in known:
-            raise _JobError(f"backend '{n}' is not available (available: "
-                            f"{', '.join(BACKENDS)})")
-        raise _JobError(f"unknown backend '{name}' (choose from {', '.join(known)})")
+    """``(evaluator class, chosen name)`` for a job's backend (None: auto)."""
+    from . import backends
     try:
-        fn = BACKENDS[n]()
-    except (ImportError, RuntimeError) as ex:   # not installed; no GPU context
-        raise _JobError(f"backend '{n}' is not available ({ex})") from None
-    return fn, n
+        return backends.resolve(name)
+    except backends.BackendUnavailable as ex:
+        raise _JobError(str(ex)) from None
 
 
 class _ProgressPrinter:
@@ -426,7 +387,7 @@ def _job_value(job, key, kind, where):
 
 
 def run_bake_job(job: dict, where: str = "bake", base_dir: str | None = None,
-                 quiet: bool = False):
+                 quiet: bool = False, cancel=None):
     """Run one job dict (fields JOB_FIELDS); returns the BakeResult. Errors: _JobError and
     the core's ParamError / OutputError / BakeError."""
     from .core import bake as bk
@@ -452,11 +413,13 @@ def run_bake_job(job: dict, where: str = "bake", base_dir: str | None = None,
     size = _job_value(job, "size", "int", where)
     outputs = _job_value(job, "outputs", "outputs", where)
     out = path(_job_value(job, "out", "str", where))
-    source = find_preset(preset) if preset is not None else path(pfile)
+    at = "--preset" if where == "bake" else f"{where}: 'preset'"
+    source = find_preset(preset, at) if preset is not None else path(pfile)
     params = read_params(source)
     name = _job_value(job, "name", "str", where)
-    if name is None:
-        name = preset if preset is not None else os.path.splitext(os.path.basename(source))[0]
+    if name is None:     # the file's stem: --preset Bricks / bricks.json both name files "bricks"
+        stem = os.path.splitext(os.path.basename(source))[0]
+        name = "".join("_" if ord(ch) < 32 or ord(ch) == 127 else ch for ch in stem)
     backend, backend_name = _bake_backend(_job_value(job, "backend", "str", where))
     tables_dir = _job_value(job, "tables", "str", where)
     tables = load_tables(path(tables_dir)) if tables_dir else project_tables()
@@ -466,15 +429,49 @@ def run_bake_job(job: dict, where: str = "bake", base_dir: str | None = None,
         if val is not None:
             kw[key] = val
     label = where if where != "bake" else name
-    result = bk.bake(params, size, outputs, out,
-                     template=_job_value(job, "template", "str", where) or bk.DEFAULT_TEMPLATE,
-                     fmt=_job_value(job, "format", "str", where) or "exr",
-                     depth=_job_value(job, "depth", "str", where),
-                     seamless=bool(_job_value(job, "seamless", "bool", where)),
-                     backend=backend, tables=tables,
-                     progress=_ProgressPrinter(label, quiet), **kw)
+    with _out_folder(out):
+        result = bk.bake(params, size, outputs, out,
+                         template=_job_value(job, "template", "str", where) or bk.DEFAULT_TEMPLATE,
+                         fmt=_job_value(job, "format", "str", where) or "exr",
+                         depth=_job_value(job, "depth", "str", where),
+                         seamless=bool(_job_value(job, "seamless", "bool", where)),
+                         backend=backend, tables=tables,
+                         progress=_ProgressPrinter(label, quiet), cancel=cancel, **kw)
     result.backend = backend_name
     return result
+
+
+class _out_folder:
+    """Create a missing output folder (and its parents) for a bake; remove the folders it made
+    again if the bake fails, so that a failed bake leaves nothing behind."""
+
+    def __init__(self, folder):
+        self.folder = os.fspath(folder)
+        self.made = []
+
+    def __enter__(self):
+        missing, d = [], os.path.abspath(self.folder) if self.folder else ""
+        while d and not os.path.exists(d):
+            missing.append(d)
+            d = os.path.dirname(d)
+        for m in reversed(missing):
+            try:
+                os.mkdir(m)
+            except OSError as ex:
+                self.__exit__(OSError, ex, None)
+                raise OutputError(f"cannot create output folder '{self.folder}': "
+                                  f"{ex.strerror or ex}", self.folder, ex.errno) from None
+            self.made.append(m)
+        return self
+
+    def __exit__(self, kind, value, tb):
+        if kind is not None:
+            for m in reversed(self.made):
+                try:
+                    os.rmdir(m)
+                except OSError:
+                    break
+        return False
 
 
 def _report(result, name):
@@ -536,16 +533,45 @@ def _load_jobs(path):
     return doc
 
 
+def job_tag(i: int, job) -> str:
+    """'job 3 (bricks)': how job i of a jobs file is named in every line about it."""
+    label = None
+    if isinstance(job, dict):
+        label = job.get("name") or job.get("preset")
+        if not label and job.get("params"):
+            label = os.path.splitext(os.path.basename(str(job["params"])))[0]
+    return f"job {i} ({label})" if label else f"job {i}"
+
+
+def job_error_message(tag: str, ex: Exception) -> str:
+    """The one-line error of a failed job (also for jobs run on a cluster worker)."""
+    from .core.bake import BakeError
+    msg = " ".join(str(ex).split())
+    if not isinstance(ex, (_JobError, BakeError, ParamError, OutputError, ValueError)):
+        return f"{tag}: {type(ex).__name__}: {msg}"
+    return msg if msg.startswith(tag) else f"{tag}: {msg}"
+
+
+def _check_cluster_args(args):
+    if args.workers is not None and args.scheduler != "local":
+        _fail("--workers needs --scheduler local (a running cluster has its own workers)")
+    if args.workers is not None and args.workers < 1:
+        _fail(f"--workers must be at least 1, got {args.workers}")
+    if args.scheduler is not None and args.jobs is None:
+        _fail("--scheduler needs --jobs (a jobs file; each job becomes one task)")
+
+
 def cmd_bake(args) -> int:
     from .core.bake import BakeCancelled, BakeError
     errors = (_JobError, BakeError, ParamError, OutputError, ValueError)
+    _check_cluster_args(args)
     if args.jobs is None:
         missing = [f"--{k}" for k in ("size", "outputs", "out") if getattr(args, k) is None]
         if missing:
             _fail(f"bake needs {', '.join(missing)} (see 'python -m addon bake --help')")
         job = _args_job(args)
-        name = args.name or (args.preset if args.preset else
-                             os.path.splitext(os.path.basename(args.params))[0])
+        source = args.params if args.preset is None else args.preset
+        name = args.name or os.path.splitext(os.path.basename(source))[0] or source
         try:
             result = run_bake_job(job, quiet=args.quiet)
         except BakeCancelled:
@@ -561,41 +587,73 @@ def cmd_bake(args) -> int:
         _fail(f"--jobs cannot be combined with {', '.join(given)} (put them in the jobs file)")
     jobs = _load_jobs(args.jobs)
     base = os.path.dirname(os.path.abspath(args.jobs))
+    if args.scheduler is not None:
+        from . import cluster
+        try:
+            failed = cluster.bake_jobs(jobs, base, args.scheduler, args.workers)
+        except cluster.ClusterError as ex:
+            _fail(str(ex))
+        jobs_done(jobs, failed)
+        return 0
     failed = []
     for i, job in enumerate(jobs, 1):
-        where = f"job {i}"
-        label = None
-        if isinstance(job, dict):
-            label = job.get("name") or job.get("preset")
-            if not label and job.get("params"):
-                label = os.path.splitext(os.path.basename(str(job["params"])))[0]
-        tag = f"{where} ({label})" if label else where
+        tag = job_tag(i, job)
         try:
             result = run_bake_job(job, where=tag, base_dir=base, quiet=args.quiet)
-        except errors as ex:
-            msg = " ".join(str(ex).split())
-            if not msg.startswith(tag):
-                msg = f"{tag}: {msg}"
-            sys.stderr.write(f"{PROG}: error: {msg}\n")
-            sys.stderr.flush()
-            failed.append(i)
-            continue
         except (BakeCancelled, KeyboardInterrupt):
             raise
         except Exception as ex:   # noqa: BLE001 - a failing job must not stop the others
-            sys.stderr.write(f"{PROG}: error: {tag}: {type(ex).__name__}: "
-                             f"{' '.join(str(ex).split())}\n")
+            sys.stderr.write(f"{PROG}: error: {job_error_message(tag, ex)}\n")
             sys.stderr.flush()
             failed.append(i)
             continue
         _report(result, tag)
+    jobs_done(jobs, failed)
+    return 0
+
+
+def jobs_done(jobs, failed):
+    """The last line of a jobs run; exit status 2 when any job failed."""
     if failed:
         _fail(f"{len(failed)} of {len(jobs)} jobs failed (job {', '.join(map(str, failed))})")
     print(f"{PROG}: {len(jobs)} jobs baked")
     return 0
 
 
+class _Signalled(KeyboardInterrupt):
+    """SIGTERM / SIGHUP, raised where the process is so that the same cleanup as Ctrl-C runs."""
+
+
+def _on_signal(signum, frame):
+    import signal
+    for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(s, signal.SIG_IGN)   # a second signal must not cut the cleanup short
+    raise _Signalled(signal.Signals(signum).name)
+
+
+def _install_signal_handlers() -> dict:
+    """SIGTERM and SIGHUP -> ``_Signalled``; returns the previous handlers."""
+    import signal
+    old = {}
+    try:
+        for s in (signal.SIGTERM, signal.SIGHUP):
+            old[s] = signal.signal(s, _on_signal)
+    except ValueError:   # not the main thread (main() called from a thread): keep the defaults
+        pass
+    return old
+
+
 def main(argv=None) -> int:
+    import signal
+    old = _install_signal_handlers()
+    try:
+        return _main(argv)
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def _main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "func", None) is None:
@@ -608,10 +666,14 @@ def main(argv=None) -> int:
     except OSError as ex:
         where = f"{ex.filename}: " if getattr(ex, "filename", None) else ""
         _fail(f"{where}{ex.strerror or ex}")
+    except _Signalled as ex:
+        _fail(f"interrupted by {ex}")
     except KeyboardInterrupt:
         _fail("interrupted")
     except Exception as ex:  # noqa: BLE001 - the bake engine's own errors
         from .core.bake import BakeCancelled, BakeError
         if isinstance(ex, (BakeError, BakeCancelled)):
             _fail(str(ex))
-        raise
+        if os.environ.get("PPTBF_DEBUG"):
+            raise
+        _fail(f"internal error: {type(ex).__name__}: {ex} (set PPTBF_DEBUG=1 for the traceback)")
