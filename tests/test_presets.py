@@ -171,11 +171,14 @@ def test_cli_bakes_a_user_preset(tmp_path):
     proc = _cli("bake", "--preset", "My Cells", "--size", 48, "--outputs", "mask,pptbf",
                 "--format", "exr", "--out", out, "--quiet", env=env)
     assert proc.returncode == 0, proc.stderr
-    assert sorted(f.name for f in out.iterdir()) == ["My Cells_mask.exr", "My Cells_pptbf.exr"]
+    # named by the preset's file stem
+    assert sorted(f.name for f in out.iterdir()) == ["my_cells_mask.exr", "my_cells_pptbf.exr"]
     raw = sorted(out.glob("*pptbf.exr"))[0]
     got = read_image(str(raw))[0][..., 0]
-    from addon.core.evaluator import render as ev_render
-    want = ev_render(validate(p, "p"), 48)["pptbf"]
+    from addon.core import evaluator, evaluators
+    vp = validate(p, "p")
+    ev = evaluators.NumpyEvaluator(vp, evaluator.domain_zoom(vp, 48))
+    want = evaluators.render_grid(ev, 48, 0.5)["pptbf"]     # uv bakes sample pixel centres
     assert np.mean(np.abs(got - want) <= 1e-4 * float(want.max())) >= 0.999
     lst = _cli("presets", env=env)
     assert lst.returncode == 0 and any(ln.split()[:2] == ["my_cells", "user"]
