@@ -116,13 +116,8 @@ def _check_out(path: str, ext: str) -> str:
     path = os.fspath(path)
     if not path.lower().endswith(ext):
         raise OutputError(f"cannot write '{path}': the output must be a {ext} file", path)
-    folder = os.path.dirname(path) or "."
-    if not os.path.isdir(folder):
-        why = "is not a folder" if os.path.exists(folder) else "does not exist"
-        raise OutputError(f"cannot write '{path}': '{folder}' {why}", path)
-    if os.path.isdir(path):
-        raise OutputError(f"cannot write '{path}': it is a folder", path)
-    return path
+    from .core.atomic import check_target
+    return check_target(path)
 
 
 class _Progress:

@@ -23,7 +23,7 @@ import threading
 
 import numpy as np
 
-from .core.evaluators import Evaluator
+from .core.evaluators import Evaluator, empty_band
 
 __all__ = ["GLSL_DIR", "assemble", "render_glsl", "context", "compute_program", "gl_info",
            "HarnessError", "HarnessEvaluator"]
@@ -198,11 +198,7 @@ class HarnessEvaluator(Evaluator):
                 prog[name].value = value
 
     def grid(self, size: int, j0: int, j1: int, offset: float = 0.0):
-        size, j0, j1 = int(size), int(j0), int(j1)
-        if size < 1 or not 0 <= j0 <= j1 <= size:
-            raise ValueError(f"bad grid rows {j0}..{j1} of size {size}")
-        value = np.empty((j1 - j0, size), np.float32)
-        random = np.empty((j1 - j0, size), np.float32)
+        size, j0, j1, value, random = empty_band(size, j0, j1)
         if j1 == j0:
             return value, random
         rows = min(j1 - j0, max(8, (BAND_PIXELS // size) // 8 * 8))

@@ -39,7 +39,7 @@ import numpy as np
 
 import bpy
 
-from ..core.evaluators import Evaluator
+from ..core.evaluators import Evaluator, empty_band
 from ..core.glsl_params import (BLENDER_LOCAL_SIZE, SLOTS, blender_resources, pack,
                                  spec_defines, zoom_for)
 from .. import gpu_harness
@@ -281,11 +281,7 @@ class BlenderGpuEvaluator(Evaluator):
         return _read_rg(band, rows, size[0])   # waits for the dispatch
 
     def grid(self, size: int, j0: int, j1: int, offset: float = 0.0):
-        size, j0, j1 = int(size), int(j0), int(j1)
-        if size < 1 or not 0 <= j0 <= j1 <= size:
-            raise ValueError(f"bad grid rows {j0}..{j1} of size {size}")
-        value = np.empty((j1 - j0, size), np.float32)
-        random = np.empty((j1 - j0, size), np.float32)
+        size, j0, j1, value, random = empty_band(size, j0, j1)
         if j1 == j0:
             return value, random
         rows = max(LOCAL, (max(1, self.band_pixels // size)) // LOCAL * LOCAL)

@@ -47,13 +47,9 @@ def _reason(ex: BaseException) -> str:
 
 
 @contextlib.contextmanager
-def atomic_target(path):
-    """Context manager yielding a temporary path; on success it is renamed to ``path``.
-
-    The body writes the temporary path (which does not exist yet). Any exception
-    removes the temporary file and is re-raised as ``OutputError`` naming ``path``
-    (``OutputError``s raised by the body keep their message).
-    """
+def check_target(path) -> str:
+    """``path`` as a string if a file can be written there (its folder exists, it is not a
+    folder itself); else ``OutputError`` naming it."""
     path = os.fspath(path)
     folder = os.path.dirname(path) or "."
     if not os.path.isdir(folder):
@@ -61,6 +57,17 @@ def atomic_target(path):
         raise OutputError(f"cannot write '{path}': '{folder}' {why}", path)
     if os.path.isdir(path):
         raise OutputError(f"cannot write '{path}': it is a folder", path)
+    return path
+
+
+def atomic_target(path):
+    """Context manager yielding a temporary path; on success it is renamed to ``path``.
+
+    The body writes the temporary path (which does not exist yet). Any exception
+    removes the temporary file and is re-raised as ``OutputError`` naming ``path``
+    (``OutputError``s raised by the body keep their message).
+    """
+    path = check_target(path)
     tmp = temp_name_for(path)
     try:
         yield tmp

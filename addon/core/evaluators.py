@@ -25,7 +25,7 @@ import numpy as np
 
 F32 = np.float32
 
-__all__ = ["Evaluator", "NumpyEvaluator", "grid_coords", "check_result", "render_grid"]
+__all__ = ["Evaluator", "NumpyEvaluator", "grid_coords", "check_result", "render_grid", "empty_band"]
 
 
 def grid_coords(size: int, j0: int, j1: int, offset: float = 0.0):
@@ -51,6 +51,16 @@ def check_result(name: str, shape, value, random):
         raise RuntimeError(f"backend '{name}' returned shapes {value.shape}, {random.shape}; "
                            f"expected {tuple(shape)}")
     return value, random
+
+
+def empty_band(size: int, j0: int, j1: int):
+    """Checked ``(size, j0, j1)`` and two uninitialised float32 ``(j1 - j0, size)`` arrays for
+    the answer of ``grid`` (for evaluators that fill a band piece by piece)."""
+    size, j0, j1 = int(size), int(j0), int(j1)
+    if size < 1 or not 0 <= j0 <= j1 <= size:
+        raise ValueError(f"bad grid rows {j0}..{j1} of size {size}")
+    shape = (j1 - j0, size)
+    return size, j0, j1, np.empty(shape, F32), np.empty(shape, F32)
 
 
 class Evaluator:
