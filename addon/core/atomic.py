@@ -46,7 +46,6 @@ def _reason(ex: BaseException) -> str:
     return str(ex) or type(ex).__name__
 
 
-@contextlib.contextmanager
 def check_target(path) -> str:
     """``path`` as a string if a file can be written there (its folder exists, it is not a
     folder itself); else ``OutputError`` naming it."""
@@ -60,6 +59,7 @@ def check_target(path) -> str:
     return path
 
 
+@contextlib.contextmanager
 def atomic_target(path):
     """Context manager yielding a temporary path; on success it is renamed to ``path``.
 
