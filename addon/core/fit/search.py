@@ -111,18 +111,22 @@ class Refiner:
         self.max_evals = max_evals
         self.evaluations = 0
         self.best = (math.inf, None)
+        self.slowest = 0.0        # the longest render so far (s)
 
     def out_of(self, until=None) -> bool:
-        """Past ``until`` (default the deadline) or out of evaluations."""
+        """Out of evaluations, or the next render (as slow as the slowest so far) would end
+        past ``until`` (default the deadline): the budget is kept, not overrun by one render."""
         if self.max_evals is not None and self.evaluations >= self.max_evals:
             return True
-        return time.monotonic() >= (self.deadline if until is None else until)
+        return time.monotonic() + self.slowest >= (self.deadline if until is None else until)
 
     def score(self, params) -> float:
         if self.cancel is not None and self.cancel():
             raise FitCancelled("cancelled")
+        t0 = time.monotonic()
         d = descriptors.distance(self.target, describe_params(params, self.size,
                                                               self.coverage, self.cls))
+        self.slowest = max(self.slowest, time.monotonic() - t0)
         self.evaluations += 1
         if d < self.best[0]:
             self.best = (d, params)
