@@ -120,6 +120,27 @@ def _plane(name):
     return me
 
 
+def _bake_scene(tag, margin=0):
+    """A new scene set up for exact bakes: Cycles on the CPU with OSL, one sample, no
+    denoising, a fixed seed and a tiny pixel filter (the pixel is sampled where the baker
+    rasterises it), baking into image textures with ``margin`` pixels of margin."""
+    scene = bpy.data.scenes.new(tag)
+    scene.render.engine = 'CYCLES'
+    cyc = scene.cycles
+    cyc.device = 'CPU'
+    cyc.shading_system = True          # OSL
+    cyc.samples = 1
+    cyc.use_adaptive_sampling = False
+    cyc.use_denoising = False
+    cyc.filter_width = 0.01
+    cyc.seed = 0
+    cyc.use_animated_seed = False
+    scene.render.bake.margin = margin
+    scene.render.bake.use_clear = True
+    scene.render.bake.target = 'IMAGE_TEXTURES'
+    return scene
+
+
 def _bake_material(size, build, margin=0):
     """Bake the emission colour returned by ``build(node_tree, uv_socket)`` into a float image.
 
@@ -129,21 +150,8 @@ def _bake_material(size, build, margin=0):
     size = int(size)
     tag = "PPTBF_bake"
     created = {}
-    scene = bpy.data.scenes.new(tag)
+    scene = _bake_scene(tag, margin)
     try:
-        scene.render.engine = 'CYCLES'
-        cyc = scene.cycles
-        cyc.device = 'CPU'
-        cyc.shading_system = True          # OSL
-        cyc.samples = 1
-        cyc.use_adaptive_sampling = False
-        cyc.use_denoising = False
-        cyc.filter_width = 0.01
-        cyc.seed = 0
-        cyc.use_animated_seed = False
-        scene.render.bake.margin = margin
-        scene.render.bake.use_clear = True
-        scene.render.bake.target = 'IMAGE_TEXTURES'
 
         me = _plane(tag)
         created["mesh"] = me
@@ -345,20 +353,7 @@ class PointBaker:
         self.tag = tag
         self._blocks = []
         self._images = None
-        self.scene = scene = bpy.data.scenes.new(tag)
-        scene.render.engine = 'CYCLES'
-        cyc = scene.cycles
-        cyc.device = 'CPU'
-        cyc.shading_system = True          # OSL
-        cyc.samples = 1
-        cyc.use_adaptive_sampling = False
-        cyc.use_denoising = False
-        cyc.filter_width = 0.01
-        cyc.seed = 0
-        cyc.use_animated_seed = False
-        scene.render.bake.margin = 0
-        scene.render.bake.use_clear = True
-        scene.render.bake.target = 'IMAGE_TEXTURES'
+        self.scene = scene = _bake_scene(tag, 0)
         me = _plane(tag)
         self._blocks.append((bpy.data.meshes, me))
         self.object = ob = bpy.data.objects.new(tag, me)
