@@ -120,7 +120,11 @@ def test_groups_and_symbols():
     assert sym["feature_frequency"] == "ϕ" and sym["feature_thickness"] == "τ"
     assert sym["feature_curvature"] == "κ" and sym["feature_orientation"] == "θ"
     assert sym["feature_aniso"] == "η" and sym["feature_bombing"] == "f_t"
-    assert sym["resolution"] == sym["rotation"] == sym["feature_phase"] == ""
+    assert sym["rotation"] == sym["feature_phase"] == ""
+    # not in the paper's Table 1: R is the kernel's name (spec §1.2), shown in the tooltip
+    assert sym["resolution"] == "R"
+    res = next(p for p in ALL_PARAMS if p.name == "resolution")
+    assert res.label == "Cell Size" and "bigger" in res.description
 
 
 def _raw_rows(shared_dir):

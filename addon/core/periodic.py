@@ -43,7 +43,7 @@ from .kernel_params import PAVE, tiling_info
 
 F32 = np.float32
 
-__all__ = ["Period", "wrap", "uv_period", "snap_seamless", "check_periodic"]
+__all__ = ["Period", "wrap", "uv_period", "snap_seamless", "check_periodic", "tileable"]
 
 _OCTAVES = (0.5, 1.0, 2.0, 4.0)   # turbulence frequency factors k_m (spec §3.2)
 
@@ -234,3 +234,11 @@ def snap_seamless(params, zoom):
             p["turbulence_frequency"] = validate_value("turbulence_frequency", f2)
             moved["turbulence_frequency"] = (f, p["turbulence_frequency"])
     return p, F32(Z), moved
+
+
+def tileable(params, zoom, shift=(10.0, 10.0)):
+    """The periodic version of ``params`` on the UV square (the node's Tileable mode and the
+    seamless bake): ``(params2, zoom2, period, moved)`` -- the snapped parameters, the integer
+    zoom to evaluate at, their ``Period`` and ``moved = {name: (old, new)}`` (``snap_seamless``)."""
+    params2, zoom2, moved = snap_seamless(params, zoom)
+    return params2, zoom2, uv_period(params2, zoom2, shift), moved

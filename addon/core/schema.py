@@ -145,8 +145,9 @@ PARAMS = (
        "Tiling type of the point process (18 codes)", G_PP, TILING_CHOICES),
     _p("jittering", 1, "float", 0.0, 1.0, 0.0, 1.0, 0.8, "jit", "Jitter",
        "Blend of the random point (1) and its cell centre (0)", G_PP),
-    _p("resolution", 2, "int", 1, 1000, 1, 1000, 40, "", "Resolution",
-       "Cell size: zoom = image width / resolution (pixels per cell in the paper's images)",
+    _p("resolution", 2, "int", 1, 1000, 1, 1000, 40, "R", "Cell Size",
+       "Size of the cells (paper: R; file field 'resolution'): larger values make bigger "
+       "cells; zoom = 400 / R on UV, image width / R in the paper's images",
        G_TRANS),
     _p("rotation", 3, "float", -2.0, 2.0, 0.0, 2.0, 0.0, "", "Rotation",
        "Rotation of the domain, in half-turns", G_TRANS),
