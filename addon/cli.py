@@ -109,7 +109,9 @@ row). EXR files carry colorInteropID "data" (Blender loads them as Non-Color);
 set PNG/TIFF images to Non-Color in Blender.
 
 --seamless snaps rotation (90 degree steps), zoom, aspect ratio and turbulence
-frequency so that the UV square is one period, and prints what moved.
+frequency so that the UV square is one period, and prints what moved. A preset
+saved with "tileable": true (the node's Tileable option) bakes seamless unless
+--no-seamless is given.
 
 --jobs FILE: a JSON list of jobs, each an object with the fields preset | params,
 size, outputs, out and optionally backend, seamless, format, depth, template,
@@ -173,8 +175,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--backend", metavar="NAME", default=None,
                    help="evaluator: auto (default: glsl where an OpenGL 4.3 context is "
                         "available, else numpy), numpy, glsl or osl")
-    b.add_argument("--seamless", action="store_true", default=None,
-                   help="tileable maps: snap the parameters to the nearest periodic ones")
+    b.add_argument("--seamless", action=argparse.BooleanOptionalAction, default=None,
+                   help="tileable maps: snap the parameters to the nearest periodic ones "
+                        "(default: on for a preset saved with \"tileable\": true)")
     b.add_argument("--format", metavar="FMT", default=None, help="exr (default), png or tif")
     b.add_argument("--depth", metavar="D", default=None, help="8, 16, half or float")
     b.add_argument("--template", metavar="T", default=None,
@@ -391,7 +394,7 @@ def run_bake_job(job: dict, where: str = "bake", base_dir: str | None = None,
     """Run one job dict (fields JOB_FIELDS); returns the BakeResult. Errors: _JobError and
     the core's ParamError / OutputError / BakeError."""
     from .core import bake as bk
-    from .core.params_io import read_params
+    from .core.params_io import read_params, read_tileable
     from .core.tables import load_tables, project_tables
 
     if not isinstance(job, dict):
@@ -416,6 +419,9 @@ def run_bake_job(job: dict, where: str = "bake", base_dir: str | None = None,
     at = "--preset" if where == "bake" else f"{where}: 'preset'"
     source = find_preset(preset, at) if preset is not None else path(pfile)
     params = read_params(source)
+    seamless = _job_value(job, "seamless", "bool", where)
+    if seamless is None:     # a preset saved with "tileable": true bakes seamless by default
+        seamless = read_tileable(source)
     name = _job_value(job, "name", "str", where)
     if name is None:     # the file's stem: --preset Bricks / bricks.json both name files "bricks"
         stem = os.path.splitext(os.path.basename(source))[0]
@@ -434,7 +440,7 @@ def run_bake_job(job: dict, where: str = "bake", base_dir: str | None = None,
                          template=_job_value(job, "template", "str", where) or bk.DEFAULT_TEMPLATE,
                          fmt=_job_value(job, "format", "str", where) or "exr",
                          depth=_job_value(job, "depth", "str", where),
-                         seamless=bool(_job_value(job, "seamless", "bool", where)),
+                         seamless=seamless,
                          backend=backend, tables=tables,
                          progress=_ProgressPrinter(label, quiet), cancel=cancel, **kw)
     result.backend = backend_name

@@ -185,3 +185,36 @@ def test_cli_bakes_a_user_preset(tmp_path):
                                        for ln in lst.stdout.splitlines()), lst.stdout
     bad = _cli("bake", "--preset", "nope", "--size", 16, "--outputs", "mask", "--out", out, env=env)
     assert bad.returncode == 2 and "my_cells" in bad.stderr and "bricks" in bad.stderr, bad.stderr
+
+
+def test_tileable_preset_round_trip_and_bake_default(tmp_path):
+    """``"tileable": true`` round-trips, is written only when set, is refused when not a
+    bool (one line naming the file and field), and makes the CLI bake seamless by default
+    (``--no-seamless`` overrides): the file's PPTBF:seamless attribute says which ran."""
+    from addon.core.errors import ParamError
+    from addon.core.params_io import preset_text, write_preset
+    import OpenImageIO as oiio
+    p = read_preset(str(REPO / "presets" / "bricks.json"))
+    assert '"tileable"' not in preset_text(p, "x")
+    path = tmp_path / "tiles.json"
+    write_preset(path, p, name="Tiles", tileable=True)
+    doc = load_preset(path)
+    assert doc["tileable"] is True and doc["parameters"] == p
+    assert load_preset(REPO / "presets" / "bricks.json")["tileable"] is False
+    bad = tmp_path / "bad.json"
+    bad.write_text(path.read_text().replace('"tileable": true', '"tileable": "yes"'))
+    with pytest.raises(ParamError) as ex:
+        load_preset(bad)
+    msg = str(ex.value)
+    assert "bad.json" in msg and "tileable" in msg and "\n" not in msg
+
+    def seamless_of(*extra):
+        out = tmp_path / ("out" + "".join(extra))
+        proc = _cli("bake", "--params", path, "--size", 32, "--outputs", "pptbf", "--out", out,
+                    "--backend", "numpy", "--quiet", *extra)
+        assert proc.returncode == 0, proc.stderr
+        spec = oiio.ImageInput.open(str(next(out.glob("*.exr")))).spec()
+        return int(spec.get_int_attribute("PPTBF:seamless")), proc.stdout
+    on, text = seamless_of()
+    assert on == 1 and "seamless" in text
+    assert seamless_of("--no-seamless")[0] == 0

@@ -41,12 +41,12 @@ from .schema import BY_NAME, NAMES, PARAMS, THRESHOLD, format_float32, validate,
 __all__ = [
     "read_paper", "write_paper", "read_preset", "load_preset", "write_preset", "read_params",
     "write_params", "parse_float32", "format_paper", "preset_text", "PRESET_FORMAT",
-    "PRESET_VERSION", "NotANumberError", "NonFiniteError",
+    "PRESET_VERSION", "NotANumberError", "NonFiniteError", "read_tileable",
 ]
 
 PRESET_FORMAT = "pptbf-preset"
 PRESET_VERSION = 1
-_PRESET_KEYS = ("format", "version", "name", "description", "parameters")
+_PRESET_KEYS = ("format", "version", "name", "description", "tileable", "parameters")
 
 # unambiguous (no nested repetition), so a failing match is linear in the token's length
 _NUMBER = re.compile(r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE]([+-]?\d+))?\Z", re.ASCII)
@@ -277,6 +277,10 @@ def load_preset(path) -> dict:
     if not isinstance(desc, str):
         raise ParamError("'description' must be a string", file=name,
                          line=_key_line(text, "description"))
+    tileable = doc.get("tileable", False)
+    if type(tileable) is not bool:
+        raise ParamError(f"'tileable' must be true or false, found {_tok(tileable)}", file=name,
+                         line=_key_line(text, "tileable"))
     raw = doc["parameters"]
     if not isinstance(raw, dict):
         raise ParamError("'parameters' must be an object of name: value", file=name,
@@ -286,7 +290,7 @@ def load_preset(path) -> dict:
     except ParamError as ex:
         line = _key_line(text, ex.field) if ex.field and ex.field in raw else None
         raise ex.located(line=line) from None
-    return {"name": pname, "description": desc, "parameters": params}
+    return {"name": pname, "description": desc, "tileable": tileable, "parameters": params}
 
 
 def _line_of_word(text, word):
@@ -309,26 +313,36 @@ def _json_number(p, v):
     return f
 
 
-def preset_text(params, name: str, description: str = "") -> str:
-    """The JSON text of a preset (validated parameters in file order, LF, final newline)."""
+def preset_text(params, name: str, description: str = "", tileable: bool = False) -> str:
+    """The JSON text of a preset (validated parameters in file order, LF, final newline).
+    ``"tileable": true`` (the node's Tileable mode, the bake's seamless default) is written
+    only when set, so presets without it keep their text."""
     params = validate(params, "<preset>")
     doc = {
         "format": PRESET_FORMAT,
         "version": PRESET_VERSION,
         "name": name,
         "description": description,
-        "parameters": {n: _json_number(BY_NAME[n], params[n]) for n in NAMES},
     }
+    if tileable:
+        doc["tileable"] = True
+    doc["parameters"] = {n: _json_number(BY_NAME[n], params[n]) for n in NAMES}
     return json.dumps(doc, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
 
 
-def write_preset(path, params, name: str | None = None, description: str = "") -> None:
+def write_preset(path, params, name: str | None = None, description: str = "",
+                 tileable: bool = False) -> None:
     """Write a JSON preset atomically (``name`` defaults to the file's stem)."""
     fname = os.fspath(path)
     params = validate(params, fname)
     if name is None:
         name = os.path.splitext(os.path.basename(fname))[0]
-    write_bytes_atomic(fname, preset_text(params, name, description or "").encode("utf-8"))
+    write_bytes_atomic(fname, preset_text(params, name, description or "", tileable).encode("utf-8"))
+
+
+def read_tileable(path) -> bool:
+    """The preset's ``tileable`` flag (False for the paper's files, which have none)."""
+    return load_preset(path)["tileable"] if _is_json(path) else False
 
 
 def _is_json(path) -> bool:
