@@ -17,6 +17,14 @@ Outputs (``parse_outputs``)
 ``mask@C``         ... at coverage C in [0, 1]; file label ``mask_030`` for 0.3
 ``mask_aa[@C]``    anti-aliased mask: 2x2 (or 4x4) supersamples per pixel thresholded
                    at the value of the full-resolution mask and averaged
+``cell_id``        the cell's integer id (< 2^24; float formats; 16-bit: id mod 65536)
+``cell_position``  the cell's point in UV space (x, y, 0: three channels; integer formats:
+                   the position mod 1, the UV square's repeat)
+``cell_uv``        the pixel relative to its cell's point, (0.5, 0.5) there (x, y, 0)
+``edge_distance``  the distance to the cell's border in Cell UV units (0 on it)
+
+The cell outputs (``docs/cells.md``) make the engine open its evaluator with
+``cells=True``; no other output does, so other bakes are unchanged.
 
 Distribution-dependent outputs (masks, equalized, mask_aa, pptbf in integer
 formats) need the whole image first: pass A evaluates and keeps the raw values in
@@ -43,10 +51,15 @@ from .evaluators import Evaluator, NumpyEvaluator, check_result
 F32 = np.float32
 
 __all__ = ["bake", "iter_bake", "open_backend", "pixel_offset", "BakeResult", "BakeError", "BakeCancelled", "Output", "parse_outputs",
-           "check_template", "OUTPUT_KINDS", "FORMATS", "TEMPLATE_FIELDS", "MAX_SIZE",
+           "check_template", "check_cell_formats", "takes_cells", "CELL_OUTPUTS", "OUTPUT_KINDS",
+           "FORMATS", "TEMPLATE_FIELDS", "MAX_SIZE",
            "DEFAULT_TEMPLATE", "output_files"]
 
-OUTPUT_KINDS = ("pptbf", "equalized", "mask", "mask_aa", "random")
+OUTPUT_KINDS = ("pptbf", "equalized", "mask", "mask_aa", "random",
+                "cell_id", "cell_position", "cell_uv", "edge_distance")
+# cell output -> its channels in evaluators.CELL_CHANNELS (two-channel ones are written as
+# R, G, B = 0: a 2-channel PNG is grey + alpha, and Blender loads 3 channels as a colour)
+CELL_OUTPUTS = {"cell_id": (0,), "cell_position": (1, 2), "cell_uv": (3, 4), "edge_distance": (5,)}
 # format -> (depths, default depth, extension)
 FORMATS = {
     "exr": (("half", "float"), "float", ".exr"),
@@ -93,6 +106,10 @@ class Output:
     @property
     def is_mask(self) -> bool:
         return self.kind in ("mask", "mask_aa")
+
+    @property
+    def is_cell(self) -> bool:
+        return self.kind in CELL_OUTPUTS
 
 
 def coverage_label(c: float) -> str:
@@ -171,6 +188,15 @@ def _format(fmt, depth):
         raise BakeError(f"format {f} has no depth '{depth}' (choose from "
                         f"{', '.join(str(x) for x in depths)})")
     return f, d, ext
+
+
+def check_cell_formats(outs, fmt, depth) -> None:
+    """cell_id needs 16 integer bits or float32: refuse 8-bit and half (11-bit mantissa)."""
+    for o in outs:
+        if o.kind == "cell_id" and depth in (8, "half"):
+            d = "8-bit" if depth == 8 else "half float"
+            raise BakeError(f"output 'cell_id' cannot be written as {fmt} {d} (ids need 16 "
+                            f"bits: use png/tif 16 (id mod 65536) or exr/tif float)")
 
 
 def check_template(template: str) -> None:
@@ -285,27 +311,51 @@ class _LegacyPoints(Evaluator):
         return self._obj.evaluate(self.params, u, v, self.zoom, tables=self.tables, **kw)
 
 
-def open_backend(backend, params, zoom, tables, period):
+def takes_cells(fn) -> bool:
+    """Whether a class or factory accepts the ``cells`` keyword (named or ``**kw``)."""
+    import inspect
+    try:
+        sig = inspect.signature(fn)
+    except (TypeError, ValueError):
+        return False
+    return any(p.name == "cells" or p.kind is p.VAR_KEYWORD for p in sig.parameters.values())
+
+
+def _no_cells(name) -> BakeError:
+    return BakeError(f"backend '{name}' cannot compute the cell outputs (cell_id, cell_position, "
+                     f"cell_uv, edge_distance); use the numpy backend")
+
+
+def open_backend(backend, params, zoom, tables, period, cells=False):
     """``(evaluator, name)`` for ``backend``: a name (numpy, glsl, osl, auto; see
     ``addon/backends.py``), an ``Evaluator`` subclass or factory ``f(params, zoom, tables,
-    period)``, or an object with the point API ``evaluate(params, u, v, zoom, tables, period)``."""
+    period)``, or an object with the point API ``evaluate(params, u, v, zoom, tables, period)``.
+    ``cells``: open it with ``cells=True`` (the cell outputs); a backend without the keyword
+    gives a ``BakeError``. Without cells the evaluator is opened exactly as before."""
+    kw = {"cells": True} if cells else {}
     if backend is None or isinstance(backend, str):
         if backend is None or backend.strip().lower() == "numpy":
-            return NumpyEvaluator(params, zoom, tables, period), "numpy"
+            return NumpyEvaluator(params, zoom, tables, period, **kw), "numpy"
         from .. import backends     # lazy: the GPU and OSL backends live outside core
         try:
             cls, name = backends.resolve(backend)
         except backends.BackendUnavailable as ex:
             raise BakeError(str(ex)) from None
-        return cls(params, zoom, tables, period), name
+        if cells and not takes_cells(cls):
+            raise _no_cells(name)
+        return cls(params, zoom, tables, period, **kw), name
     if isinstance(backend, Evaluator):
         raise BakeError("pass an evaluator class or factory, not an instance (the engine binds "
                         "it to the baked parameters, zoom and period)")
     if hasattr(backend, "evaluate") and not isinstance(backend, type):
+        if cells:
+            raise _no_cells(getattr(backend, "name", type(backend).__name__))
         ev = _LegacyPoints(backend, params, zoom, tables, period)
         return ev, ev.name
     if callable(backend):
-        ev = backend(params, zoom, tables, period)
+        if cells and not takes_cells(backend):
+            raise _no_cells(getattr(backend, "name", getattr(backend, "__name__", repr(backend))))
+        ev = backend(params, zoom, tables, period, **kw)
         if not hasattr(ev, "grid") or not hasattr(ev, "points"):
             raise BakeError(f"backend {backend!r} did not return an evaluator (grid, points)")
         return ev, getattr(ev, "name", type(ev).__name__)
@@ -449,10 +499,34 @@ def _mask_band(v, thr: _Threshold, band_index: int):
 
 # ------------------------------------------------------------------------------ writing
 
-class _Writer:
-    """One single-channel image written band by band (top row first) to a temp file."""
+def _cell_band(kind, cells, depth):
+    """(values, convert kind) of a cell output's band: (h, N), or (h, N, 3) with B = 0."""
+    chans = CELL_OUTPUTS[kind]
+    integer = depth in (8, 16)
+    if len(chans) == 1:
+        return cells[chans[0]], ("id" if kind == "cell_id" and integer else "float")
+    h, n = cells.shape[1:]
+    rgb = np.zeros((h, n, 3), F32)
+    rgb[..., 0], rgb[..., 1] = cells[chans[0]], cells[chans[1]]
+    return rgb, ("wrap" if kind == "cell_position" and integer else "float")
 
-    def __init__(self, final, size, fmt, depth, attrs):
+
+def _cell_attrs(kind, depth) -> dict:
+    """What a cell file holds, for the reader (docs/cells.md)."""
+    chans = CELL_OUTPUTS[kind]
+    a = {"PPTBF:channels": "x, y, 0" if len(chans) == 2 else "value"}
+    if depth in (8, 16):
+        a["PPTBF:encoding"] = {"cell_id": "id mod 65536 (integer, not scaled)",
+                               "cell_position": "position mod 1, x top (top = 2^bits - 1)"}.get(
+            kind, "value clamped to [0, 1], x top (top = 2^bits - 1)")
+    return a
+
+
+class _Writer:
+    """One image (1 channel, or 3 for the two-channel cell outputs) written band by band
+    (top row first) to a temp file."""
+
+    def __init__(self, final, size, fmt, depth, attrs, channels=1):
         from .image_io import _oiio
         oiio = _oiio()
         self.final = final
@@ -461,8 +535,8 @@ class _Writer:
         self.fmt, self.depth = fmt, depth
         self.out = None
         td = {8: oiio.UINT8, 16: oiio.UINT16, "half": oiio.HALF, "float": oiio.FLOAT}[depth]
-        spec = oiio.ImageSpec(size, size, 1, td)
-        spec.channelnames = ("Y",)
+        spec = oiio.ImageSpec(size, size, channels, td)
+        spec.channelnames = ("Y",) if channels == 1 else ("R", "G", "B")
         spec.attribute("oiio:ColorSpace", COLOR_SPACE)
         if fmt == "exr":
             spec.attribute("colorInteropID", EXR_INTEROP_ID)
@@ -491,12 +565,17 @@ class _Writer:
         dt = np.uint8 if self.depth == 8 else np.uint16
         if kind == "binary":
             return (values.astype(dt) * dt(top))
+        if kind == "id":     # cell_id in 16 bits: the integer id mod 65536, not scaled
+            return np.mod(values.astype(np.int64), 65536).astype(dt)
         f = np.asarray(values, dtype=np.float64)
+        if kind == "wrap":   # cell_position: mod 1, as a repeating image lookup sees it
+            f = np.mod(f, 1.0)
         f = np.where(np.isnan(f), 0.0, np.clip(f, 0.0, 1.0))
         return np.rint(f * top).astype(dt)
 
     def write(self, row0: int, values, kind="float"):
-        pix = np.ascontiguousarray(self._convert(values, kind)[..., None])
+        pix = self._convert(values, kind)
+        pix = np.ascontiguousarray(pix[..., None] if pix.ndim == 2 else pix)
         if not self.out.write_scanlines(row0, row0 + pix.shape[0], 0, pix):
             msg = self.out.geterror() or "write failed"
             raise OutputError(f"cannot write '{self.final}': {msg.replace(self.tmp, self.final)}",
@@ -657,6 +736,7 @@ def _plan(params, size, outputs, out_dir, template, fmt, depth, seamless, tables
         raise BakeError(f"size {size} outside [1, {MAX_SIZE}]")
     outs = parse_outputs(outputs)
     fmt, depth, _ = _format(fmt, depth)
+    check_cell_formats(outs, fmt, depth)
     if aa_samples not in AA_SAMPLES:
         raise BakeError(f"aa_samples must be one of {AA_SAMPLES}, got {aa_samples!r}")
     if domain not in ("uv", "paper"):
@@ -728,7 +808,8 @@ def _steps(plan, backend, progress, cancel, t_start):
     ev = None
     try:
         _Progress(None, cancel, {"A": 1.0}).check()
-        ev, be_name = open_backend(backend, plan.params, plan.zoom, plan.tables, plan.period)
+        ev, be_name = open_backend(backend, plan.params, plan.zoom, plan.tables, plan.period,
+                                   cells=any(o.is_cell for o in plan.outs))
         result = BakeResult(files=dict(plan.files), size=plan.size, format=plan.fmt,
                             depth=plan.depth, seamless=plan.seamless, backend=be_name,
                             zoom=float(plan.zoom), moved=plan.moved, period=plan.period,
@@ -751,8 +832,9 @@ class _Run:
         self.p, self.ev, self.result = plan, ev, result
         self.bands = _band_rows(plan.size, plan.tile_rows, getattr(ev, "band_pixels", TILE_PIXELS))
         integer = plan.depth in (8, 16)
+        self.cells = any(o.is_cell for o in plan.outs)
         self.streamed = [o for o in plan.outs
-                         if o.kind == "random" or (o.kind == "pptbf" and not integer)]
+                         if o.kind == "random" or o.is_cell or (o.kind == "pptbf" and not integer)]
         self.deferred = [o for o in plan.outs if o not in self.streamed]
         self.need_aa = any(o.kind == "mask_aa" for o in plan.outs)
         self.coverages = sorted({plan.coverage(o) for o in plan.outs if o.is_mask})
@@ -766,8 +848,11 @@ class _Run:
         attrs = {"PPTBF:size": p.size, "PPTBF:seamless": int(p.seamless),
                  "PPTBF:zoom": float(p.zoom), "PPTBF:offset": float(p.offset),
                  "PPTBF:output": o.label}
+        if o.is_cell:
+            attrs.update(_cell_attrs(o.kind, p.depth))
         attrs.update(extra or {})
-        self.writers[o.label] = _Writer(p.files[o.label], p.size, p.fmt, p.depth, attrs)
+        channels = 3 if len(CELL_OUTPUTS.get(o.kind, ())) == 2 else 1
+        self.writers[o.label] = _Writer(p.files[o.label], p.size, p.fmt, p.depth, attrs, channels)
 
     def steps(self):
         committed = False
@@ -802,20 +887,26 @@ class _Run:
                     _remove(w.tmp)
 
     def band(self, r0, r1):
-        """(value, random) of file rows r0..r1-1 (file order: top row first)."""
+        """(value, random, cells or None) of file rows r0..r1-1 (file order: top row first)."""
         n = self.p.size
-        val, rnd = self.ev.grid(n, n - r1, n - r0, self.p.offset)
-        val, rnd = check_result(self.result.backend, (r1 - r0, n), val, rnd)
-        return val[::-1], rnd[::-1]
+        got = self.ev.grid(n, n - r1, n - r0, self.p.offset)
+        if self.cells and len(got) != 3:
+            raise _no_cells(self.result.backend)
+        got = check_result(self.result.backend, (r1 - r0, n), *got)
+        return got[0][::-1], got[1][::-1], (got[2][:, ::-1] if self.cells else None)
 
     def pass_a(self):
         n = self.p.size
         for r0, r1 in self.bands:
             self.prog.check()
             self.prog("A", r0 / n, f"evaluating rows {r0}-{r1 - 1} of {n}")
-            val, rnd = self.band(r0, r1)
+            val, rnd, cells = self.band(r0, r1)
             for o in self.streamed:
-                self.writers[o.label].write(r0, val if o.kind == "pptbf" else rnd)
+                w = self.writers[o.label]
+                if o.is_cell:
+                    w.write(r0, *_cell_band(o.kind, cells, w.depth))
+                else:
+                    w.write(r0, val if o.kind == "pptbf" else rnd)
             if self.scratch is not None:
                 self.scratch.write(r0, val)
                 self.dist.add(val)
@@ -976,7 +1067,7 @@ def _aa_band(ev, scratch, val, r0, r1, plan, thrs, masks):
     ox, oy = np.meshgrid(offs, offs)
     u = ((ii[:, None] + plan.offset + ox.ravel()[None, :]) / size).astype(F32)
     v = ((j[:, None] + oy.ravel()[None, :]) / size).astype(F32)
-    sv, _ = check_result(getattr(ev, "name", "evaluator"), u.shape, *ev.points(u, v))
+    sv = check_result(getattr(ev, "name", "evaluator"), u.shape, *ev.points(u, v))[0]
     sv = sv.reshape(idx.size, S * S)
     for c, t in thrs.items():
         tv = F32(t.value)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import periodic, pointprocess, prng, tilings
+from . import cells as cells_mod, periodic, pointprocess, prng, tilings
 from .cellular import cellular_value
 from .kernel_params import KernelParams, tiling_info, to_kernel
 from .mathf import F32, PI_F, cell_distance, clamp01, first_argmin, window_norm
@@ -148,7 +148,7 @@ def _classical_window(kp, F, rN):
     return clamp01(G.astype(F32))
 
 
-def _evaluate_chunk(kp: KernelParams, perm, noise, u, v, zoom, shift, period=None):
+def _evaluate_chunk(kp: KernelParams, perm, noise, u, v, zoom, shift, period=None, cells=False):
     qx, qy = transform(kp, perm, noise, u, v, zoom, shift, period)
     tinfo = tiling_info(kp.tiling)
     base, N = tinfo[0], tinfo[3]
@@ -169,6 +169,7 @@ def _evaluate_chunk(kp: KernelParams, perm, noise, u, v, zoom, shift, period=Non
     d = cell_distance(qx[:, None], qy[:, None], G(pts.px), G(pts.py), G(pts.cx), G(pts.cy),
                       G(pts.hx), G(pts.hy), kp.window_norm, kp.larp)
     d = np.where(G(pts.valid), d, np.inf).astype(F32)
+    d_all = d.copy() if cells else None   # the ordering below overwrites d
     rmax = int(npp.max())
     order = np.zeros((qx.size, rmax), np.intp)
     rows = np.arange(qx.size)
@@ -299,11 +300,16 @@ def _evaluate_chunk(kp: KernelParams, perm, noise, u, v, zoom, shift, period=Non
     # NaN (0/0 of a degenerate cell, spec §9.5) -> 0: llvmpipe compiles the final clamp to a max
     # that drops NaN, so GLSL and OSL give 0 there; finite values are untouched (-0 stays -0)
     vv = np.where((vv < 0) | np.isnan(vv), F32(0), vv).astype(F32)
+    if cells:
+        return vv, random, cells_mod.cell_channels(kp, qx, qy, pts, kid, s0, d_all, zoom, shift)
     return vv, random
 
 
-def evaluate(params, u, v, zoom, tables=None, shift=(10.0, 10.0), period=None):
+def evaluate(params, u, v, zoom, tables=None, shift=(10.0, 10.0), period=None, cells=False):
     """PPTBF and per-cell random value at normalised coordinates (u, v) (float32 arrays).
+
+    ``cells``: also return the per-cell channels (``cells.py``), ``(value, random, ch)``
+    with ``ch`` float32 ``(6,) + shape`` in ``evaluators.CELL_CHANNELS`` order.
 
     ``period``: None (the reference, bit for bit), or a ``periodic.Period`` (or a
     ``(px, py)`` pair of domain-lattice periods): every hash input is wrapped onto the
@@ -322,6 +328,13 @@ def evaluate(params, u, v, zoom, tables=None, shift=(10.0, 10.0), period=None):
     vf = np.broadcast_to(v, shape).reshape(-1)
     out_v = np.empty(uf.size, F32)
     out_r = np.empty(uf.size, F32)
+    if cells:
+        out_c = np.empty((6, uf.size), F32)
+        for start in range(0, uf.size, CHUNK):
+            sl = slice(start, start + CHUNK)
+            out_v[sl], out_r[sl], out_c[:, sl] = _evaluate_chunk(kp, perm, noise, uf[sl], vf[sl],
+                                                                 zoom, shift, period, True)
+        return out_v.reshape(shape), out_r.reshape(shape), out_c.reshape((6,) + shape)
     for start in range(0, uf.size, CHUNK):
         sl = slice(start, start + CHUNK)
         out_v[sl], out_r[sl] = _evaluate_chunk(kp, perm, noise, uf[sl], vf[sl], zoom, shift, period)
