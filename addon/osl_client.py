@@ -4,7 +4,8 @@
 ``OslWorkerEvaluator`` (``core.evaluators.Evaluator``) starts
 ``python -m addon.blender.osl_worker`` once, sends it the parameters, zoom, shift, period
 and tables once, then point batches of at most ``band_pixels`` points; the worker bakes
-each with Cycles (``osl_bake.OslEvaluator``) and sends the values back. The process is
+each with Cycles (``osl_bake.OslEvaluator``) and sends the values back (with ``cells=True``
+also the six per-cell channels, ``core.evaluators.CELL_CHANNELS``). The process is
 separate because the CLI process may hold the PyPI OpenImageIO, which must not meet
 Blender's bundled one.
 
@@ -27,7 +28,7 @@ import weakref
 
 import numpy as np
 
-from .core.evaluators import Evaluator, check_result
+from .core.evaluators import CELL_CHANNELS, Evaluator, check_result
 
 __all__ = ["OslWorkerEvaluator", "send_frame", "read_frame"]
 
@@ -134,8 +135,8 @@ class OslWorkerEvaluator(Evaluator):
     band_pixels = 1 << 21          # = osl_bake.OslEvaluator.band_pixels (one bake per batch)
     _finalizer = None
 
-    def __init__(self, params, zoom, tables=None, period=None, shift=(10.0, 10.0)):
-        super().__init__(params, zoom, tables, period, shift)
+    def __init__(self, params, zoom, tables=None, period=None, shift=(10.0, 10.0), cells=False):
+        super().__init__(params, zoom, tables, period, shift, cells)
         fd, self._err_path = tempfile.mkstemp(prefix="pptbf-osl-worker-", suffix=".log")
         env = dict(os.environ)
         env["PYTHONPATH"] = ROOT + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
@@ -150,7 +151,7 @@ class OslWorkerEvaluator(Evaluator):
         self._finalizer = weakref.finalize(self, _stop, self._proc, self._err_path)
         header = {"op": "init", "params": _plain(params), "zoom": float(self.zoom),
                   "shift": list(self.shift), "period": _period_json(period),
-                  "tables": tables is not None}
+                  "tables": tables is not None, "cells": self.cells}
         arrays = ()
         if tables is not None:
             arrays = (np.asarray(tables.perm, dtype=np.int32), np.asarray(tables.noise, dtype=np.float32))
@@ -197,12 +198,20 @@ class OslWorkerEvaluator(Evaluator):
         vf = np.broadcast_to(v, shape).reshape(-1)
         value = np.empty(uf.size, np.float32)
         random = np.empty(uf.size, np.float32)
+        cells = np.empty((len(CELL_CHANNELS), uf.size), np.float32) if self.cells else None
         step = self.band_pixels
         for s in range(0, uf.size, step):
             cu, cv = uf[s:s + step], vf[s:s + step]
-            a, b = self._request({"op": "points"}, (cu, cv))
-            value[s:s + step], random[s:s + step] = check_result(self.name, cu.shape, a, b)
-        return value.reshape(shape), random.reshape(shape)
+            got = self._request({"op": "points"}, (cu, cv))
+            if len(got) != (3 if self.cells else 2):
+                raise RuntimeError(f"OSL worker answered {len(got)} arrays")
+            got = check_result(self.name, cu.shape, *got)
+            value[s:s + step], random[s:s + step] = got[0], got[1]
+            if self.cells:
+                cells[:, s:s + step] = got[2]
+        if not self.cells:
+            return value.reshape(shape), random.reshape(shape)
+        return value.reshape(shape), random.reshape(shape), cells.reshape((-1,) + shape)
 
     def close(self) -> None:
         if self._finalizer is not None:

@@ -301,7 +301,11 @@ def test_osl_node_sockets(vectors):
         want = "NodeSocketInt" if p.is_integer else "NodeSocketFloat"
         assert kinds[p.name] == want, p.name
     assert all(kinds[n] == "NodeSocketInt" for n in periodic)
-    assert [n for n, _ in outputs] == ["PPTBF", "Random", "OSLActive"]
+    # the per-cell outputs (issue 12, docs/osl.md "Per-cell outputs") before OSLActive
+    assert outputs == [["PPTBF", "NodeSocketFloat"], ["Random", "NodeSocketFloat"],
+                       ["CellID", "NodeSocketFloat"], ["CellPosition", "NodeSocketVector"],
+                       ["CellUV", "NodeSocketVector"], ["EdgeDistance", "NodeSocketFloat"],
+                       ["OSLActive", "NodeSocketFloat"]]
     # socket defaults = the schema's defaults (file values), then domain 400, shift (10, 10)
     want = [float(F32(schema.defaults()[p.name])) for p in schema.PARAMS] + [400.0, 10.0, 10.0]
     assert [float(F32(v)) for v in vectors["defaults"]] == want + [0.0] * len(periodic)

@@ -4,7 +4,8 @@
 ``bake_osl`` (one image per call) is used by the tests (OSL against the oracle and the
 numpy evaluator) and the benchmarks; ``OslEvaluator`` is the bake engine's evaluator
 (``core.evaluators.Evaluator``): one compiled shader and one scene for its life, one bake
-per batch of arbitrary points (``PointBaker``, docs/osl.md "Bake-engine evaluator").
+per batch of arbitrary points (``PointBaker``, docs/osl.md "Bake-engine evaluator"; three
+with the per-cell outputs, ``cells=True``).
 Everything happens in the current bpy session, in temporary scenes that are removed
 afterwards (the user's scenes are not touched).
 
@@ -441,20 +442,70 @@ class PointBaker:
             self.scene = None
 
 
+def _script_node(nt, vector, osl_path, inputs):
+    """The compiled script node with ``inputs`` set and ``vector`` linked to its Vector."""
+    script = nt.nodes.new('ShaderNodeScript')
+    _compile_script_node(script, os.fspath(osl_path))
+    for name, value in inputs.items():
+        sock = script.inputs[name]
+        sock.default_value = int(value) if sock.bl_idname == 'NodeSocketInt' else float(value)
+    nt.links.new(vector, script.inputs['Vector'])
+    return script
+
+
 def _script_builder(osl_path, inputs, outputs):
     """``build`` for ``PointBaker``: the compiled script node, ``outputs`` -> R, G, B."""
     def build(nt, vector):
-        script = nt.nodes.new('ShaderNodeScript')
-        _compile_script_node(script, os.fspath(osl_path))
-        for name, value in inputs.items():
-            sock = script.inputs[name]
-            sock.default_value = int(value) if sock.bl_idname == 'NodeSocketInt' else float(value)
-        nt.links.new(vector, script.inputs['Vector'])
+        script = _script_node(nt, vector, osl_path, inputs)
         comb = nt.nodes.new('ShaderNodeCombineXYZ')
         for c, name in enumerate(outputs):
             nt.links.new(script.outputs[name], comb.inputs[c])
         return comb.outputs[0]
     return build
+
+
+# Per-cell outputs (cells=True): the 8 values in three bakes of 3 colour channels each;
+# "Name.x" is a component of a point output (Separate XYZ), None an unused channel.
+CELL_PASSES = (("PPTBF", "Random", "CellID"),
+               ("CellPosition.x", "CellPosition.y", "EdgeDistance"),
+               ("CellUV.x", "CellUV.y", None))
+
+
+class _RoutedScript:
+    """``build`` for ``PointBaker`` whose script outputs -> R, G, B are re-linked between
+    bakes (``route``): one scene and one compiled shader for every pass. Only the outputs
+    of the current pass are linked, so Cycles' OSL optimiser drops the others' code."""
+
+    def __init__(self, osl_path, inputs):
+        self._osl_path, self._inputs = osl_path, inputs
+        self._nt = self._script = self._comb = None
+        self._seps = {}
+
+    def __call__(self, nt, vector):
+        self._nt = nt
+        self._script = _script_node(nt, vector, self._osl_path, self._inputs)
+        self._comb = nt.nodes.new('ShaderNodeCombineXYZ')
+        for base in ("CellPosition", "CellUV"):
+            self._seps[base] = nt.nodes.new('ShaderNodeSeparateXYZ')
+        return self._comb.outputs[0]
+
+    def route(self, names):
+        nt = self._nt
+        targets = {self._comb} | set(self._seps.values())
+        for link in list(nt.links):
+            if link.to_node in targets:
+                nt.links.remove(link)
+        for c, name in enumerate(names):
+            if name is None:
+                continue
+            base, _, comp = name.partition(".")
+            src = self._script.outputs[base]
+            if comp:
+                sep = self._seps[base]
+                if not sep.inputs[0].is_linked:
+                    nt.links.new(src, sep.inputs[0])
+                src = sep.outputs[comp.upper()]
+            nt.links.new(src, self._comb.inputs[c])
 
 
 class OslEvaluator(Evaluator):
@@ -466,27 +517,49 @@ class OslEvaluator(Evaluator):
     cost (scene sync, OSL optimisation and JIT of the specialised shader, ~0.2-0.4 s) is
     amortised over 2^21 points (about 10 % of the CPU time left to it) while the two
     images stay at 32 MB each (docs/osl.md, "Bake-engine evaluator").
+
+    ``cells=True``: ``grid``/``points`` answer ``(value, random, cells)``, ``cells`` float32
+    ``(6,) + shape`` in ``CELL_CHANNELS`` order, from three bakes per batch (``CELL_PASSES``;
+    docs/osl.md, "Per-cell outputs"); ``cells=False`` bakes exactly PPTBF and Random, once.
     """
 
     name = "osl"
     band_pixels = 1 << 21
 
-    def __init__(self, params, zoom, tables=None, period=None, shift=(10.0, 10.0), osl_dir=None):
-        super().__init__(params, zoom, tables, period, shift)
+    def __init__(self, params, zoom, tables=None, period=None, shift=(10.0, 10.0), cells=False,
+                 osl_dir=None):
+        super().__init__(params, zoom, tables, period, shift, cells)
         self._folder = prepare_osl_dir(tables, osl_dir)
         self._own_folder = tables is not None
-        self._baker = None
+        self._baker = self._router = None
         try:
             inputs = {name: params[name] for name in PARAM_SOCKETS}
             inputs.update(domain_scale=domain_scale_for(self.zoom, params["resolution"]),
                           shift_x=self.shift[0], shift_y=self.shift[1])
             if period is not None:          # (the defaults mean "not periodic")
                 inputs.update(period_inputs(period))
-            self._baker = PointBaker(_script_builder(os.path.join(self._folder, SHADER_FILE),
-                                                     inputs, ("PPTBF", "Random")), "PPTBF_eval")
+            path = os.path.join(self._folder, SHADER_FILE)
+            if self.cells:
+                self._router = _RoutedScript(path, inputs)
+                self._baker = PointBaker(self._router, "PPTBF_eval")
+            else:       # exactly PPTBF, Random linked: nothing else is computed
+                self._baker = PointBaker(_script_builder(path, inputs, ("PPTBF", "Random")),
+                                         "PPTBF_eval")
         except Exception:
             self.close()
             raise
+
+    def _bake_passes(self, u, v):
+        """float32 (n, 8): value, random, then the CELL_CHANNELS (one bake per pass)."""
+        if not self.cells:
+            return self._baker.bake(u, v)[:, :2]
+        out = np.empty((u.size, 3 * len(CELL_PASSES)), np.float32)
+        for n, names in enumerate(CELL_PASSES):
+            self._router.route(names)
+            out[:, 3 * n:3 * n + 3] = self._baker.bake(u, v)
+        # PPTBF, Random, CellID | pos x, pos y, edge | uv x, uv y, -  ->  value, random, id,
+        # pos x, pos y, uv x, uv y, edge
+        return out[:, [0, 1, 2, 3, 4, 6, 7, 5]]
 
     def points(self, u, v):
         if self._baker is None:
@@ -495,13 +568,17 @@ class OslEvaluator(Evaluator):
         v = np.asarray(v, dtype=np.float32)
         shape = np.broadcast(u, v).shape
         u, v = np.broadcast_to(u, shape), np.broadcast_to(v, shape)
-        out = np.empty(shape + (2,), np.float32).reshape(-1, 2)
+        nch = 8 if self.cells else 2
+        out = np.empty((int(np.prod(shape, dtype=np.int64)), nch), np.float32)
         uf, vf = u.reshape(-1), v.reshape(-1)
         step = self.band_pixels
         for s in range(0, uf.size, step):
-            out[s:s + step] = self._baker.bake(uf[s:s + step], vf[s:s + step])[:, :2]
-        out = out.reshape(shape + (2,))
-        return np.ascontiguousarray(out[..., 0]), np.ascontiguousarray(out[..., 1])
+            out[s:s + step] = self._bake_passes(uf[s:s + step], vf[s:s + step])
+        value = np.ascontiguousarray(out[:, 0].reshape(shape))
+        random = np.ascontiguousarray(out[:, 1].reshape(shape))
+        if not self.cells:
+            return value, random
+        return value, random, np.ascontiguousarray(out[:, 2:].T.reshape((6,) + shape))
 
     def close(self):
         if self._baker is not None:

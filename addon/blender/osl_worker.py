@@ -5,9 +5,10 @@
 on stdin and answers on stdout, each message a frame (``osl_client.send_frame``): a JSON
 header, then the raw arrays it announces.
 
-* ``{"op": "init", "params", "zoom", "shift", "period", "tables"}`` (+ perm, noise when
-  ``tables``): builds ``osl_bake.OslEvaluator`` (the shader is compiled once);
-* ``{"op": "points"}`` + u, v: answers ``{"ok": true}`` + value, random;
+* ``{"op": "init", "params", "zoom", "shift", "period", "tables", "cells"}`` (+ perm, noise
+  when ``tables``): builds ``osl_bake.OslEvaluator`` (the shader is compiled once);
+* ``{"op": "points"}`` + u, v: answers ``{"ok": true}`` + value, random (+ the (6, n) cell
+  channels when ``cells``);
 * end of stdin (the client closed it, or is gone): closes the evaluator, exits; so does a
   reply that cannot be written (the client closed the pipe mid-request).
 
@@ -42,7 +43,7 @@ def _open(header, arrays):
         period = Period(period["px"], period["py"], period["ox"], period["oy"],
                         tuple(tuple(o) for o in period["noise"]))
     return osl_bake.OslEvaluator(header["params"], header["zoom"], tables, period,
-                                 tuple(header["shift"]))
+                                 tuple(header["shift"]), cells=bool(header.get("cells")))
 
 
 def serve(inp, out) -> int:
