@@ -8,7 +8,7 @@ that it works headless, e.g. on Mesa llvmpipe) and returns
 ``dict(pptbf=..., random=...)``: float32 arrays (size, size), ``[j, i]`` = the
 value at ``(u, v) = (i/size, j/size)``. ``HarnessEvaluator`` is the same as a bake-engine
 evaluator (``core.evaluators.Evaluator``: bands at a pixel offset, arbitrary points, the
-periodic mode).
+periodic mode, the per-cell outputs with ``cells=True``: the ``PPTBF_CELLS`` build).
 
 moderngl is imported lazily (the rest of the add-on does not need it); one
 context, one program per source and one pair of table textures per table set
@@ -157,17 +157,19 @@ class HarnessEvaluator(Evaluator):
 
     ``grid`` = one dispatch per at most :data:`BAND_PIXELS` pixels into a band image, read
     back; ``points`` = the same program in points mode (coordinates from a storage buffer).
-    ``period`` (a ``periodic.Period``) builds the library with ``PPTBF_PERIODIC 1``.
+    ``period`` (a ``periodic.Period``) builds the library with ``PPTBF_PERIODIC 1``; ``cells``
+    with ``PPTBF_CELLS 1``: ``grid`` and ``points`` also return the six per-cell channels
+    (``core.evaluators.CELL_CHANNELS``), float32 ``(6,) + shape``.
     ``precise`` / ``specialize`` / ``defines``: as :func:`render_glsl`.
     """
 
     name = "glsl"
     band_pixels = BAND_PIXELS
 
-    def __init__(self, params, zoom, tables=None, period=None, shift=(10.0, 10.0),
+    def __init__(self, params, zoom, tables=None, period=None, shift=(10.0, 10.0), cells=False,
                  precise: bool = True, specialize: bool = True, defines: dict | None = None):
         from .core.glsl_params import SLOTS, pack, spec_defines
-        super().__init__(params, zoom, tables, period, shift)
+        super().__init__(params, zoom, tables, period, shift, cells)
         block = pack(params, self.zoom, self.shift, period)
         self._params = block[:4 * SLOTS]
         self._period = block[4 * SLOTS:]
@@ -176,6 +178,8 @@ class HarnessEvaluator(Evaluator):
             defs.update(spec_defines(params))
         if period is not None:
             defs["PPTBF_PERIODIC"] = "1"
+        if self.cells:
+            defs["PPTBF_CELLS"] = "1"
         defs.update(defines or {})
         self._textures = "PPTBF_TABLES_TEXTURE" in defs
         self._tabs = _default_tables() if tables is None else tables
@@ -198,29 +202,35 @@ class HarnessEvaluator(Evaluator):
                 prog[name].value = value
 
     def grid(self, size: int, j0: int, j1: int, offset: float = 0.0):
-        size, j0, j1, value, random = empty_band(size, j0, j1)
+        size, j0, j1, value, random, *cells = empty_band(size, j0, j1, self.cells)
+        out = (value, random, *cells)
         if j1 == j0:
-            return value, random
+            return out
         rows = min(j1 - j0, max(8, (BAND_PIXELS // size) // 8 * 8))
         with _lock:
             ctx = context()
             self._bind(size, float(np.float32(offset)), 0)
-            out_v = ctx.texture((size, rows), 1, dtype="f4")
-            out_r = ctx.texture((size, rows), 1, dtype="f4")
+            # value, random (r32f); with cells (id, x, y, cell uv x) rgba32f, (uv y, edge) rg32f
+            images = [ctx.texture((size, rows), n, dtype="f4")
+                      for n in ((1, 1, 4, 2) if self.cells else (1, 1))]
             try:
-                out_v.bind_to_image(0, read=False, write=True)
-                out_r.bind_to_image(1, read=False, write=True)
+                for unit, tex in enumerate(images):
+                    tex.bind_to_image(unit, read=False, write=True)
                 for y0 in range(j0, j1, rows):
                     h = min(rows, j1 - y0)
                     self._prog["uOrigin"].value = (0, y0)
                     self._prog.run((size + 7) // 8, (h + 7) // 8, 1)
                     ctx.memory_barrier()
-                    value[y0 - j0:y0 - j0 + h] = _rows(out_v, size, h)
-                    random[y0 - j0:y0 - j0 + h] = _rows(out_r, size, h)
+                    band = slice(y0 - j0, y0 - j0 + h)
+                    value[band] = _rows(images[0], size, h)
+                    random[band] = _rows(images[1], size, h)
+                    if self.cells:
+                        c0, c1 = _rows(images[2], size, h, 4), _rows(images[3], size, h, 2)
+                        cells[0][:, band] = np.concatenate([c0, c1], axis=2).transpose(2, 0, 1)
             finally:
-                out_v.release()
-                out_r.release()
-        return value, random
+                for tex in images:
+                    tex.release()
+        return out
 
     def points(self, u, v):
         u = np.asarray(u, dtype=np.float32)
@@ -229,24 +239,31 @@ class HarnessEvaluator(Evaluator):
             raise ValueError(f"points: u and v shapes differ ({u.shape}, {v.shape})")
         uv = np.ascontiguousarray(np.stack([u.ravel(), v.ravel()], axis=1))
         out = np.empty_like(uv)
+        cells = np.empty((len(uv), 8), np.float32) if self.cells else None
         with _lock:
             ctx = context()
             for s0 in range(0, len(uv), BAND_PIXELS):
                 chunk = uv[s0:s0 + BAND_PIXELS]
                 n = len(chunk)
                 self._bind(1, 0.0, n)
-                coords = ctx.buffer(chunk.tobytes())
-                res = ctx.buffer(reserve=chunk.nbytes)
+                bufs = [ctx.buffer(chunk.tobytes()), ctx.buffer(reserve=chunk.nbytes)]
+                if self.cells:   # two vec4 per point: cell0, (cell1, 0, 0)
+                    bufs.append(ctx.buffer(reserve=n * 32))
                 try:
-                    coords.bind_to_storage_buffer(2)
-                    res.bind_to_storage_buffer(3)
+                    for binding, buf in enumerate(bufs, start=2):
+                        buf.bind_to_storage_buffer(binding)
                     self._prog.run((n + 63) // 64, 1, 1)
                     ctx.memory_barrier()
-                    out[s0:s0 + n] = np.frombuffer(res.read(), np.float32).reshape(n, 2)
+                    out[s0:s0 + n] = np.frombuffer(bufs[1].read(), np.float32).reshape(n, 2)
+                    if self.cells:
+                        cells[s0:s0 + n] = np.frombuffer(bufs[2].read(), np.float32).reshape(n, 8)
                 finally:
-                    coords.release()
-                    res.release()
-        return out[:, 0].reshape(u.shape).copy(), out[:, 1].reshape(u.shape).copy()
+                    for buf in bufs:
+                        buf.release()
+        value, random = out[:, 0].reshape(u.shape).copy(), out[:, 1].reshape(u.shape).copy()
+        if cells is None:
+            return value, random
+        return value, random, np.ascontiguousarray(cells[:, :6].T).reshape((6,) + u.shape)
 
 
 def _set(prog, name, values):
@@ -257,10 +274,12 @@ def _set(prog, name, values):
         arr.write(np.asarray(values, np.float32)[:4 * arr.array_length].tobytes())
 
 
-def _rows(tex, width, h):
-    """The first h rows of an r32f band image."""
+def _rows(tex, width, h, channels=1):
+    """The first h rows of a band image: (h, width) for r32f, (h, width, channels) else."""
     data = np.frombuffer(tex.read(), dtype=np.float32)
-    return data.reshape(-1, width)[:h]
+    if channels == 1:
+        return data.reshape(-1, width)[:h]
+    return data.reshape(-1, width, channels)[:h]
 
 
 def render_glsl(params: dict, size: int, domain: str = "uv", tables=None, shift=(10.0, 10.0),
@@ -283,7 +302,7 @@ def render_glsl(params: dict, size: int, domain: str = "uv", tables=None, shift=
     size = int(size)
     if size < 1:
         raise ValueError("size must be >= 1")
-    ev = HarnessEvaluator(params, zoom_for(params, size, domain), tables, None, shift,
+    ev = HarnessEvaluator(params, zoom_for(params, size, domain), tables, None, shift, False,
                           precise=precise, specialize=specialize, defines=defines)
     v, r = ev.grid(size, 0, size, 0.0)
     return {"pptbf": v, "random": r}

@@ -15,6 +15,9 @@
  * Variants (#defines; their extra resources: glsl_params.blender_resources):
  *   PPTBF_POINTS    points mode: sampler pptbf_coords (FLOAT_2D RG32F), the (u, v) of a band of
  *                   points laid out as a pptbf_size image; texel (i, j) -> pptbf_out (i, j)
+ *   PPTBF_CELLS     1: also the per-cell outputs: images pptbf_cell0 (RGBA32F, slot 3: id,
+ *                   position x, y, cell uv x) and pptbf_cell1 (RG32F, slot 4: cell uv y, edge
+ *                   distance), texel = the pptbf_out texel
  *   PPTBF_PERIODIC  1: the periodic mode; uniform buffer pptbf_period (PptbfPeriod {vec4
  *                   q0..q4}): slots 8 - 12 of glsl_params.pack(..., period)
  * The block does not go in push constants: it fills Blender's 128-byte limit by itself.
@@ -56,6 +59,14 @@ void main()
 #endif
   float value;
   float random;
+#if PPTBF_CELLS
+  vec4 cell0;
+  vec2 cell1;
+  pptbf_eval(uv, P, value, random, cell0, cell1);
+  imageStore(pptbf_cell0, local, cell0);
+  imageStore(pptbf_cell1, local, vec4(cell1, 0.0, 0.0));
+#else
   pptbf_eval(uv, P, value, random);
+#endif
   imageStore(pptbf_out, local, vec4(value, random, 0.0, 0.0));
 }

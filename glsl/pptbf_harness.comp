@@ -11,6 +11,9 @@
  * Points mode (uPoints = n > 0): invocation k (row-major over the dispatch) evaluates the
  * coordinates pptbf_coords[k], k < n, into pptbf_results[k] = (value, random). One program does
  * both (one call site of pptbf_eval: no second compile for the supersamples of mask_aa).
+ * PPTBF_CELLS 1: also the per-cell outputs (cell0, cell1 of pptbf_eval): grid mode into the
+ * rgba32f / rg32f images uCell0, uCell1 (bindings 2, 3), points mode into pptbf_cell_results[2k],
+ * [2k + 1] = cell0, (cell1, 0, 0) (binding 4).
  * PPTBF_PERIODIC 1: the periodic mode, the period in uPeriod (glsl_params.pack(..., period)). Tables: two std430 storage buffers (int[1024] permutation,
  * float[1024] noise), or, with PPTBF_TABLES_TEXTURE defined, 1024 x 1 textures (R32I, R32F) read
  * with texelFetch (the reference kernel's way; same values, slower on llvmpipe). Parameters: the
@@ -39,6 +42,11 @@ layout(location = 12) uniform vec4 uPeriod[5]; /* slots 8 - 12 of the packed blo
 #endif
 layout(std430, binding = 2) readonly buffer PptbfCoordBuf { vec2 pptbf_coords[]; };
 layout(std430, binding = 3) writeonly buffer PptbfResultBuf { vec2 pptbf_results[]; };
+#if defined(PPTBF_CELLS) && PPTBF_CELLS
+layout(rgba32f, binding = 2) uniform writeonly image2D uCell0;
+layout(rg32f, binding = 3) uniform writeonly image2D uCell1;
+layout(std430, binding = 4) writeonly buffer PptbfCellBuf { vec4 pptbf_cell_results[]; };
+#endif
 
 #ifdef PPTBF_TABLES_TEXTURE
 int pptbf_perm(int i)
@@ -90,7 +98,21 @@ void main()
 #endif
   float value;
   float random;
+#if PPTBF_CELLS
+  vec4 cell0;
+  vec2 cell1;
+  pptbf_eval(uv, P, value, random, cell0, cell1);
+  if (points) {
+    pptbf_cell_results[2u * k] = cell0;
+    pptbf_cell_results[2u * k + 1u] = vec4(cell1, 0.0, 0.0);
+  }
+  else {
+    imageStore(uCell0, local, cell0);
+    imageStore(uCell1, local, vec4(cell1, 0.0, 0.0));
+  }
+#else
   pptbf_eval(uv, P, value, random);
+#endif
   if (points) {
     pptbf_results[k] = vec2(value, random);
   }

@@ -18,6 +18,7 @@
  *
  * Entry: void pptbf_eval(vec2 uv, PptbfParams P, out float value, out float random)
  *   uv: the normalised pixel coordinate (u, v) = (i/W, j/H) BEFORE the shift (§1.4).
+ *   With PPTBF_CELLS 1 two more outputs: out vec4 cell0, out vec2 cell1 (pptbf_cells).
  *
  * GLSL subset: GLSL 4.30 core features only (4.50 for Vulkan); no recursion, no double, no
  * globals, fixed-size arrays (the point set: 36 points with cell centre and half-size), arrays
@@ -75,6 +76,17 @@
 #define PPTBF_PER_PARAM
 #define PPTBF_PER_ARG
 #define PPTBF_HASHED(S, k, p) p
+#endif
+/* PPTBF_CELLS 1: pptbf_eval also returns the per-cell outputs of the nearest cell (docs/cells.md;
+ * pptbf_cells below). 0 (the default): the library is token for token the one without them, so
+ * the plain builds are bitwise and speed-wise unchanged. */
+#ifndef PPTBF_CELLS
+#define PPTBF_CELLS 0
+#endif
+#if PPTBF_CELLS
+#define PPTBF_CELL_PARAMS , out vec4 cell0, out vec2 cell1
+#else
+#define PPTBF_CELL_PARAMS
 #endif
 #ifndef PPTBF_SPEC_RELAX
 #define PPTBF_SPEC_RELAX 1
@@ -1636,7 +1648,88 @@ bool pptbf_spec_ok(PptbfParams P, PptbfTiling T)
   return ok;
 }
 
-void pptbf_eval(vec2 uv, PptbfParams P, out float value, out float random)
+#if PPTBF_CELLS
+/* D_c of every point and its Lp part, as the neighbour ordering computed them (before the
+ * ordering overwrites its copy). */
+struct PptbfCellDists {
+  float d[PPTBF_MAXPTS];
+  float n[PPTBF_MAXPTS];
+};
+
+/* The gradient in q of D_c (§4.6; cells spec §4): (1 - larp) grad Lp + larp grad max(e_x, e_y);
+ * n = the Lp part of D_c at q. */
+vec2 pptbf_cdist_grad(vec2 q, vec2 p, vec2 c, vec2 h, PptbfParams P, float n)
+{
+  vec2 dk = q - p;
+  vec2 gl = vec2(0.0);
+  if (n > 0.0) {
+    if (dk.x != 0.0) {
+      gl.x = sign(dk.x) * pow(abs(dk.x) / n, P.pw - 1.0);
+    }
+    if (dk.y != 0.0) {
+      gl.y = sign(dk.y) * pow(abs(dk.y) / n, P.pw - 1.0);
+    }
+  }
+  float denx = (dk.x < 0.0) ? (p.x - c.x) + h.x : (c.x + h.x) - p.x;
+  float deny = (dk.y < 0.0) ? (p.y - c.y) + h.y : (c.y + h.y) - p.y;
+  float ex = abs(dk.x) / denx;
+  float ey = abs(dk.y) / deny;
+  float dex = (dk.x < 0.0) ? -1.0 / denx : 1.0 / denx;
+  float dey = (dk.y < 0.0) ? -1.0 / deny : 1.0 / deny;
+  vec2 gm = (ex >= ey) ? vec2(dex, 0.0) : vec2(0.0, dey);
+  return (1.0 - P.larp) * gl + P.larp * gm;
+}
+
+/* The per-cell outputs of the cell sigma0 = point k0 (cells spec): cell0 = (cell id, cell
+ * position x, y, cell uv x), cell1 = (cell uv y, edge distance). The id hashes the two u32
+ * arguments of sigma0's window seeding (U rule: pptbf_U), the position inverts §3.3 at the
+ * seed position (canonical copy in the periodic mode), the cell uv and the edge distance are
+ * in the evaluation frame, scaled by L = 2 max(h). */
+void pptbf_cells(vec2 q, PptbfParams P, PptbfPoints S, PptbfCellDists CD, int k0,
+                 out vec4 cell0, out vec2 cell1)
+{
+  vec2 p0 = S.p[k0];
+  vec2 hp = PPTBF_HASHED(S, k0, p0);
+  PPTBF_PRECISE float ax = hp.x * 12.0 + 7.0; /* the window seed's arguments (§5.1) */
+  PPTBF_PRECISE float ay = hp.y * 12.0 + 1.0;
+  uint ux = pptbf_U(ax);
+  uint uy = pptbf_U(ay);
+  float id = float((ux & 4095u) + 4096u * (uy & 4095u)); /* < 2^24: exact */
+  PPTBF_EXACT float ca = cos(-P.alpha);
+  PPTBF_EXACT float sa = sin(-P.alpha);
+  PPTBF_EXACT float xr = ((hp.x - 100.0) / P.zoom) * P.sx;
+  PPTBF_EXACT float yr = (hp.y - 100.0) / P.zoom;
+  PPTBF_EXACT float X = xr * ca - yr * sa;
+  PPTBF_EXACT float Y = xr * sa + yr * ca;
+  vec2 h0 = S.h[k0];
+  float L = 2.0 * max(h0.x, h0.y);
+  float cu = 0.5 + (q.x - p0.x) / L;
+  float cw = 0.5 + (q.y - p0.y) / L;
+  /* edge: first-order distance to the bisectors D_k = D_0 of the squared distances */
+  float D0 = CD.d[k0];
+  vec2 g0 = pptbf_cdist_grad(q, p0, S.c[k0], h0, P, CD.n[k0]);
+  float tmin = uintBitsToFloat(0x7F800000u); /* +inf */
+  for (int k = 0; k < S.n; k++) {
+    if (k != k0) {
+      float Dk = CD.d[k];
+      vec2 gk = pptbf_cdist_grad(q, S.p[k], S.c[k], S.h[k], P, CD.n[k]);
+      vec2 g = 2.0 * (Dk * gk - D0 * g0);
+      float nk = sqrt(g.x * g.x + g.y * g.y);
+      if (nk > 0.0) {
+        float t = (Dk * Dk - D0 * D0) / nk;
+        if (t < tmin) { /* a NaN t is skipped, as n_k = 0 */
+          tmin = t;
+        }
+      }
+    }
+  }
+  float edge = (tmin < uintBitsToFloat(0x7F800000u)) ? max(0.0, tmin) / L : 0.0;
+  cell0 = vec4(id, X - P.shift.x, Y - P.shift.y, cu);
+  cell1 = vec2(cw, edge);
+}
+#endif
+
+void pptbf_eval(vec2 uv, PptbfParams P, out float value, out float random PPTBF_CELL_PARAMS)
 {
   int phi0 = pptbf_perm(0);
   vec2 q = pptbf_transform(uv, P, phi0);
@@ -1649,6 +1742,10 @@ void pptbf_eval(vec2 uv, PptbfParams P, out float value, out float random)
   if (!pptbf_spec_ok(P, T)) {
     value = uintBitsToFloat(0x7FC00000u); /* NaN: parameters outside the compiled class */
     random = value;
+#if PPTBF_CELLS
+    cell0 = vec4(value);
+    cell1 = vec2(value);
+#endif
     return;
   }
   PptbfPoints S = pptbf_points(q, T, P.jitter, phi0);
@@ -1663,6 +1760,13 @@ void pptbf_eval(vec2 uv, PptbfParams P, out float value, out float random)
     nl[k] = n;
     dd[k] = pptbf_cdist_n(n, dk.x, dk.y, S.p[k], S.c[k], S.h[k], P.larp);
   }
+#if PPTBF_CELLS
+  PptbfCellDists CD;
+  for (int k = 0; k < S.n; k++) {
+    CD.d[k] = dd[k];
+    CD.n[k] = nl[k];
+  }
+#endif
   /* classical window with omega = 1 and coeff1 = 0 for the cells r >= 1: W_r = 0 + 0 * G = 0 for
    * every r >= 1 (G is clamped to [0, 1]), which adds 0 to wsum and skips the cell's features, so
    * only the nearest cell is needed (one selection pass, one window, one feature loop) */
@@ -1685,6 +1789,9 @@ void pptbf_eval(vec2 uv, PptbfParams P, out float value, out float random)
     sig[r] = mu;
     dd[mu] = 100000.0;
   }
+#if PPTBF_CELLS
+  pptbf_cells(q, P, S, CD, sig[0], cell0, cell1);
+#endif
 
   /* per-pixel constants */
   bool kernels = (PPTBF_HAS_SUM && (P.bomb == 1 || P.bomb == 2)) || (PPTBF_HAS_PRIO && P.bomb == 3) ||

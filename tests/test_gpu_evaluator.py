@@ -9,7 +9,8 @@
     periodic mode, and it repeats over the UV square (u vs u + 1, v vs v + 1: random values
     equal, values within 1e-3 * max on >= 99.5 %, as tests/test_bake.py asks of numpy);
 (c) ``bake.bake(..., backend=BlenderGpuEvaluator)`` = the numpy backend's mask, mask_aa and
-    random images, seamless and not.
+    random images, seamless and not;
+(d) ``cells=True`` (the ``PPTBF_CELLS`` variants) = numpy's per-cell channels on one file.
 """
 
 from __future__ import annotations
@@ -102,3 +103,55 @@ print("RESULT " + json.dumps(res))
     assert len(r["bake"]) == 6
     for label, seamless, shape, same in r["bake"]:
         assert shape == [64, 64] and same >= 0.995, (label, seamless, same)
+
+
+def test_blender_gpu_evaluator_cells(repo_root, shared_dir, tmp_path):
+    """``BlenderGpuEvaluator(..., cells=True)`` (the ``PPTBF_CELLS`` variants: two more images)
+    = numpy's per-cell channels on one file (pave, cellular window): grid band at offset 0.5,
+    points, and the periodic grid; Cell ID equal on >= 99.9 %, the other channels within 1e-4;
+    value and random bitwise those of the plain build."""
+    f = pick_files(shared_dir, ("pave",))[0]
+    code = f"""
+import json, sys
+sys.path.insert(0, {str(TESTS_DIR)!r})
+import numpy as np
+import bpy
+bpy.ops.wm.read_factory_settings(use_empty=True)
+import node_helpers as H
+H.enable({str(repo_root)!r})
+gg = H.sub("addon.blender.gpu_glsl"); evs = H.sub("addon.core.evaluators")
+gp = H.sub("addon.core.glsl_params"); pio = H.sub("addon.core.params_io")
+per_mod = H.sub("addon.core.periodic")
+gg.ensure_context()
+N = 64
+def agree(got, ref):
+    gc, nc = got[2], ref[2]
+    head = [list(gc.shape) == list(nc.shape), int(np.isnan(gc).sum()), float(np.mean(gc[0] == nc[0]))]
+    return head + [float(np.mean(np.abs(gc[c] - nc[c]) <= 1e-4)) for c in range(1, 6)]
+p = pio.read_paper({f!r})
+z = gp.zoom_for(p, N, "uv")
+rows = []
+ev = gg.BlenderGpuEvaluator(p, z, cells=True); ref = evs.NumpyEvaluator(p, z, cells=True)
+g = ev.grid(N, 9, 41, 0.5)
+rows.append(["grid", len(g)] + agree(g, ref.grid(N, 9, 41, 0.5)))
+plain = gg.BlenderGpuEvaluator(p, z).grid(N, 9, 41, 0.5)
+same = bool(np.array_equal(plain[0], g[0]) and np.array_equal(plain[1], g[1]))
+rng = np.random.default_rng(4)
+u, v = rng.random(700, dtype=np.float32), rng.random(700, dtype=np.float32)
+pt = ev.points(u, v)
+rows.append(["points", len(pt)] + agree(pt, ref.points(u, v)))
+p2, z2, per, _ = per_mod.tileable(p, z)
+evp = gg.BlenderGpuEvaluator(p2, z2, period=per, cells=True)
+refp = evs.NumpyEvaluator(p2, z2, period=per, cells=True)
+g = evp.grid(N, 0, 24, 0.5)
+rows.append(["periodic grid", len(g)] + agree(g, refp.grid(N, 0, 24, 0.5)))
+print("RESULT " + json.dumps(dict(rows=rows, same=same)))
+"""
+    proc = run_python(code, cwd=tmp_path, isolate_blender=tmp_path / "blender_user", timeout=900)
+    r = result_json(proc)
+    print(json.dumps(r, indent=1))
+    assert r["same"], "value / random of the CELLS build differ from the plain build"
+    assert len(r["rows"]) == 3
+    for what, n, shape_ok, nans, ids, *chans in r["rows"]:
+        assert n == 3 and shape_ok and nans == 0, what
+        assert ids >= MIN_FRACTION and min(chans) >= MIN_FRACTION, (what, ids, chans)

@@ -14,8 +14,9 @@ its backend (OpenGL, Vulkan, Metal):
   dispatch: a band is the unit of work, so a caller can spread a large image over several
   event-loop ticks (:class:`Job`) and the GPU never runs one long dispatch;
 * variants (``glsl_params.blender_resources``): points mode (``PPTBF_POINTS``: the (u, v) of
-  a band of points in an RG32F texture) and the periodic mode (``PPTBF_PERIODIC``: the period
-  slots in a second uniform buffer).
+  a band of points in an RG32F texture), the periodic mode (``PPTBF_PERIODIC``: the period
+  slots in a second uniform buffer) and the per-cell outputs (``PPTBF_CELLS``: two more
+  write-only images, RGBA32F and RG32F, read back with the band).
 
 :class:`BlenderGpuEvaluator` is the bake engine's evaluator (``core.evaluators.Evaluator``)
 on top of these; :class:`Job` and :func:`render` are the banded preview / CLI renders.
@@ -140,7 +141,8 @@ def shader(defines: dict):
         gpu = _gpu()
         info = gpu.types.GPUShaderCreateInfo()
         typedef, resources = blender_resources("PPTBF_POINTS" in defines,
-                                               defines.get("PPTBF_PERIODIC") == "1")
+                                               defines.get("PPTBF_PERIODIC") == "1",
+                                               defines.get("PPTBF_CELLS") == "1")
         info.typedef_source(typedef)
         for kind, *args in resources:
             if kind == "image":
@@ -203,16 +205,17 @@ def _record_rate(pixels: int, seconds: float) -> None:
     _state["rate"] = r if old is None else 0.7 * old + 0.3 * r
 
 
-def _read_rg(tex, rows: int, width: int) -> np.ndarray:
-    """(rows, width, 2) float32 of an RG32F texture. The Buffer that ``read()`` returns is
-    C-ordered in memory but reports reversed strides to numpy (Blender 4.5, 5.0), so the
-    memory is viewed with the strides it really has."""
+def _read_rg(tex, rows: int, width: int, channels: int = 2) -> np.ndarray:
+    """(rows, width, channels) float32 of an RG32F (RGBA32F: channels 4) texture. The Buffer
+    that ``read()`` returns is C-ordered in memory but reports reversed strides to numpy
+    (Blender 4.5, 5.0), so the memory is viewed with the strides it really has."""
     buf = tex.read()
     a = np.asarray(buf)
-    if a.size != rows * width * 2:
-        raise RuntimeError(f"GPU read-back has {a.size} values, expected {rows * width * 2}")
-    c = np.lib.stride_tricks.as_strided(a, shape=(rows, width, 2),
-                                        strides=(width * 8, 8, 4))
+    if a.size != rows * width * channels:
+        raise RuntimeError(f"GPU read-back has {a.size} values, expected "
+                           f"{rows * width * channels}")
+    c = np.lib.stride_tricks.as_strided(a, shape=(rows, width, channels),
+                                        strides=(width * 4 * channels, 4 * channels, 4))
     return np.array(c, dtype=np.float32, copy=True)
 
 
@@ -220,19 +223,20 @@ class BlenderGpuEvaluator(Evaluator):
     """The GLSL library in Blender's ``gpu`` module as a bake-engine evaluator
     (``core.evaluators.Evaluator``): ``grid`` = one dispatch + read-back per band of at most
     ``band_pixels`` pixels, ``points`` = the ``PPTBF_POINTS`` variant (compiled on first use),
-    ``period`` = the ``PPTBF_PERIODIC`` variants. Main thread only, with a GPU context
-    (:func:`ensure_context` in background mode). Shaders and table textures are cached for the
+    ``period`` = the ``PPTBF_PERIODIC`` variants, ``cells`` = the ``PPTBF_CELLS`` variants
+    (``grid`` / ``points`` also return the six ``CELL_CHANNELS``). Main thread only, with a
+    GPU context (:func:`ensure_context` in background mode). Shaders and table textures are cached for the
     session; the band textures for the evaluator."""
 
     name = "glsl"
     band_pixels = BAND_PIXELS
 
-    def __init__(self, params, zoom, tables=None, period=None, shift=(10.0, 10.0),
+    def __init__(self, params, zoom, tables=None, period=None, shift=(10.0, 10.0), cells=False,
                  specialize: bool = True, band_pixels: int | None = None):
         if not available():
             raise GPUUnavailable("Blender's GPU module is not available here "
                                  "(background mode before GPU initialisation?)")
-        super().__init__(params, zoom, tables, period, shift)
+        super().__init__(params, zoom, tables, period, shift, cells)
         if tables is None:
             from ..core.tables import project_tables
             tables = project_tables()
@@ -241,6 +245,8 @@ class BlenderGpuEvaluator(Evaluator):
         self._defs = _defines(params, specialize)
         if period is not None:
             self._defs["PPTBF_PERIODIC"] = "1"
+        if self.cells:
+            self._defs["PPTBF_CELLS"] = "1"
         self._shaders = {False: shader(self._defs)}
         self._perm, self._noise = _table_textures(tables)
         block = pack(params, self.zoom, self.shift, period)
@@ -255,14 +261,17 @@ class BlenderGpuEvaluator(Evaluator):
         return sh
 
     def _band(self, width: int, rows: int):
-        tex = self._bands.get((width, rows))
-        if tex is None:
-            tex = self._bands[(width, rows)] = _gpu().types.GPUTexture((width, rows),
-                                                                       format='RG32F')
-        return tex
+        """The band's images: pptbf_out (RG32F), with cells pptbf_cell0 / 1 (RGBA32F, RG32F)."""
+        texs = self._bands.get((width, rows))
+        if texs is None:
+            formats = ('RG32F', 'RGBA32F', 'RG32F') if self.cells else ('RG32F',)
+            texs = self._bands[(width, rows)] = tuple(
+                _gpu().types.GPUTexture((width, rows), format=f) for f in formats)
+        return texs
 
     def _dispatch(self, sh, band, origin, size, offset, w, h, rows, coords=None):
-        """One band: bind, dispatch (w x h invocations), read back (rows x w x 2)."""
+        """One band: bind, dispatch (w x h invocations), read back (rows x w x 2; with cells
+        rows x w x 8: value, random and the six cell channels)."""
         gpu = _gpu()
         sh.bind()
         if coords is not None:
@@ -272,18 +281,25 @@ class BlenderGpuEvaluator(Evaluator):
             sh.uniform_block("pptbf_period", self._period_ubo)
         sh.uniform_sampler("pptbf_perm_tex", self._perm)
         sh.uniform_sampler("pptbf_noise_tex", self._noise)
-        sh.image("pptbf_out", band)
+        sh.image("pptbf_out", band[0])
+        if self.cells:
+            sh.image("pptbf_cell0", band[1])
+            sh.image("pptbf_cell1", band[2])
         sh.uniform_int("pptbf_origin", origin)
         sh.uniform_int("pptbf_size", size)
         if offset is not None:   # the points variant has no pixel offset
             sh.uniform_float("pptbf_offset", offset)
         gpu.compute.dispatch(sh, (w + LOCAL - 1) // LOCAL, (h + LOCAL - 1) // LOCAL, 1)
-        return _read_rg(band, rows, size[0])   # waits for the dispatch
+        out = _read_rg(band[0], rows, size[0])   # waits for the dispatch
+        if not self.cells:
+            return out
+        return np.concatenate([out, _read_rg(band[1], rows, size[0], 4),
+                               _read_rg(band[2], rows, size[0])], axis=2)
 
     def grid(self, size: int, j0: int, j1: int, offset: float = 0.0):
-        size, j0, j1, value, random = empty_band(size, j0, j1)
+        size, j0, j1, value, random, *cells = empty_band(size, j0, j1, self.cells)
         if j1 == j0:
-            return value, random
+            return (value, random, *cells)
         rows = max(LOCAL, (max(1, self.band_pixels // size)) // LOCAL * LOCAL)
         rows = min(rows, (j1 - j0 + LOCAL - 1) // LOCAL * LOCAL)
         sh = self._shader(False)
@@ -295,8 +311,10 @@ class BlenderGpuEvaluator(Evaluator):
                                 size, h, rows)
             value[y0 - j0:y0 - j0 + h] = rg[:h, :, 0]
             random[y0 - j0:y0 - j0 + h] = rg[:h, :, 1]
+            if self.cells:
+                cells[0][:, y0 - j0:y0 - j0 + h] = rg[:h, :, 2:].transpose(2, 0, 1)
             _record_rate(size * h, time.perf_counter() - t0)
-        return value, random
+        return (value, random, *cells)
 
     def points(self, u, v):
         u = np.asarray(u, dtype=np.float32)
@@ -305,7 +323,7 @@ class BlenderGpuEvaluator(Evaluator):
             raise ValueError(f"points: u and v shapes differ ({u.shape}, {v.shape})")
         uv = np.stack([u.ravel(), v.ravel()], axis=1)
         n = len(uv)
-        out = np.empty((n, 2), np.float32)
+        out = np.empty((n, 8 if self.cells else 2), np.float32)
         width = POINTS_WIDTH
         rows = max(1, min(self.band_pixels // width, (n + width - 1) // width))
         sh = self._shader(True)
@@ -318,8 +336,11 @@ class BlenderGpuEvaluator(Evaluator):
             coords = gpu.types.GPUTexture((width, rows), format='RG32F', data=gpu.types.Buffer(
                 'FLOAT', chunk.size, chunk.ravel().tolist()))
             rg = self._dispatch(sh, band, (0, 0), (width, rows), None, width, rows, rows, coords)
-            out[s0:s0 + m] = rg.reshape(-1, 2)[:m]
-        return out[:, 0].reshape(u.shape), out[:, 1].reshape(u.shape)
+            out[s0:s0 + m] = rg.reshape(-1, out.shape[1])[:m]
+        value, random = out[:, 0].reshape(u.shape), out[:, 1].reshape(u.shape)
+        if not self.cells:
+            return value, random
+        return value, random, np.ascontiguousarray(out[:, 2:].T).reshape((6,) + u.shape)
 
     def close(self) -> None:
         self._bands.clear()
@@ -341,7 +362,8 @@ class Job:
         if self.size < 1:
             raise ValueError("size must be >= 1")
         self._ev = BlenderGpuEvaluator(params, zoom_for(params, self.size, domain), tables,
-                                       None, shift, specialize, band_pixels)
+                                       None, shift, specialize=specialize,
+                                       band_pixels=band_pixels)
         self._offset = float(offset)
         self.rows = max(LOCAL, (max(1, band_pixels // self.size)) // LOCAL * LOCAL)
         self.rows = min(self.rows, (self.size + LOCAL - 1) // LOCAL * LOCAL)

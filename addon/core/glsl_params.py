@@ -19,6 +19,9 @@ slot  .x                   .y                   .z                   .w
 7     shift x              shift y              0 (reserved)         0 (reserved)
 ====  ===================  ===================  ===================  ===================
 
+Per-cell outputs (the library built with ``PPTBF_CELLS 1``): no parameters; the entries write
+two more images / a wider result (``BLENDER_CELLS_RESOURCES``, glsl/README.md).
+
 Periodic mode (``pack(..., period=Period)``, the library built with ``PPTBF_PERIODIC 1``): 5
 more ``vec4`` follow the 128 bytes (the harness's ``uPeriod``, Blender's second uniform buffer):
 slot 8 = (px, py, ox, oy) of the domain lattice, slot 9 + m = (L, ox, oy, 0) of the value-noise
@@ -173,11 +176,17 @@ BLENDER_POINTS_RESOURCES = (
 BLENDER_PERIODIC_RESOURCES = (
     ("uniform_buf", 1, "PptbfPeriod", "pptbf_period"),  # slots 8 - 12 of pack(..., period)
 )
+# PPTBF_CELLS: the six per-cell channels (evaluators.CELL_CHANNELS) of each pptbf_out texel
+BLENDER_CELLS_RESOURCES = (
+    ("image", 3, "RGBA32F", "FLOAT_2D", "pptbf_cell0"),   # id, position x, y, cell uv x
+    ("image", 4, "RG32F", "FLOAT_2D", "pptbf_cell1"),     # cell uv y, edge distance
+)
 
 
-def blender_resources(points: bool = False, periodic: bool = False) -> tuple:
+def blender_resources(points: bool = False, periodic: bool = False, cells: bool = False) -> tuple:
     """(typedef source, resources) of a variant of the Blender entry."""
     typedef = BLENDER_BLOCK_TYPEDEF + (BLENDER_PERIOD_TYPEDEF if periodic else "")
     res = BLENDER_RESOURCES + (BLENDER_POINTS_RESOURCES if points else ()) \
-        + (BLENDER_PERIODIC_RESOURCES if periodic else ())
+        + (BLENDER_PERIODIC_RESOURCES if periodic else ()) \
+        + (BLENDER_CELLS_RESOURCES if cells else ())
     return typedef, res
