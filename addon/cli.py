@@ -94,13 +94,19 @@ def _bake_size(text: str) -> int:
 
 
 BAKE_HELP = """\
-outputs (--outputs, comma separated; one single-channel file each):
+outputs (--outputs, comma separated; one file each, single-channel unless noted):
   pptbf        the raw PPTBF value (integer formats: value / max, max in 'PPTBF:scale')
   random       the per-cell random value in [0, 1]
   equalized    rank of each value in the image's distribution, in [0, 1]
   mask         binary structure, white fraction = the params' threshold
   mask@C       ... at coverage C (0..1): file label mask_030 for 0.3
   mask_aa[@C]  anti-aliased mask (2x2 supersamples per edge pixel, averaged)
+  cell_id        the cell's integer id (float formats; png/tif 16: id mod 65536;
+                 refused in 8-bit and half)
+  cell_position  the cell's point in UV space, RGB = (x, y, 0) (integer: mod 1)
+  cell_uv        the pixel relative to its cell's point, RGB = (x, y, 0)
+  edge_distance  distance to the cell's border in Cell UV units, 0 on it
+  (the cell outputs: docs/cells.md)
 
 formats and depths: exr half|float (default float), png 8|16 (default 8),
 tif 8|16|float (default 16). Files: OUT/TEMPLATE.EXT, TEMPLATE fields {name},
@@ -170,7 +176,8 @@ def build_parser() -> argparse.ArgumentParser:
     src.add_argument("--jobs", metavar="FILE", help="JSON file with a list of bake jobs")
     b.add_argument("--size", type=_bake_size, metavar="N", help="output size N x N pixels")
     b.add_argument("--outputs", metavar="LIST", help="comma-separated outputs, e.g. "
-                                                     "mask,mask@0.3,random")
+                                                     "mask,mask@0.3,random,cell_id (all: "
+                                                     "see below)")
     b.add_argument("--out", metavar="DIR", help="output folder (created if missing)")
     b.add_argument("--backend", metavar="NAME", default=None,
                    help="evaluator: auto (default: glsl where an OpenGL 4.3 context is "

@@ -101,6 +101,23 @@ def bake_settings_annotations() -> dict:
                         "0.3, 0.5: one file each. Empty: the node's Coverage"),
         "use_random": props.BoolProperty(
             name="Random", default=False, description="The per-cell random value, 0..1"),
+        "use_cell_id": props.BoolProperty(
+            name="Cell ID", default=False,
+            description="The cell's integer id, one value per cell (palettes, per-cell "
+                        "variation; float files hold it as is, 16-bit ones id mod 65536; "
+                        "not in 8-bit or half float)"),
+        "use_cell_position": props.BoolProperty(
+            name="Cell Position", default=False,
+            description="The cell's point in UV space as RGB = (x, y, 0): a texture looked "
+                        "up there gives one colour per cell (8/16-bit files: mod 1)"),
+        "use_cell_uv": props.BoolProperty(
+            name="Cell UV", default=False,
+            description="The pixel relative to its cell's point as RGB = (x, y, 0), (0.5, "
+                        "0.5) at the point: UVs of an image placed in every cell"),
+        "use_edge_distance": props.BoolProperty(
+            name="Edge Distance", default=False,
+            description="Distance to the cell's border in Cell UV units, 0 on it (bevels, "
+                        "grout, joints)"),
         "resolution": props.IntProperty(
             name="Resolution", default=2048, min=1, max=engine.MAX_SIZE, soft_min=16,
             description=f"Width and height of the maps in pixels (up to {engine.MAX_SIZE})"),
@@ -184,9 +201,12 @@ def outputs_from(op) -> list:
             out += [f"{kind}@{c}" for c in covs] if covs else [kind]
     if op.use_random:
         out.append("random")
+    for kind in engine.CELL_OUTPUTS:
+        if getattr(op, f"use_{kind}"):
+            out.append(kind)
     if not out:
         raise engine.BakeError("no output chosen (tick PPTBF, Equalized, Mask, Anti-aliased "
-                               "Mask or Random)")
+                               "Mask, Random or a cell output)")
     return out
 
 
@@ -209,6 +229,7 @@ def build_request(settings, ref, create_folder=True) -> BakeRequest:
                       bool(settings.seamless), name, int(settings.aa_samples),
                       node_name=ref.node.name)
     req.files()                          # template, outputs, format: errors now
+    engine.check_cell_formats(engine.parse_outputs(outputs), fmt, depth)
     if create_folder:
         _resolve_folder(settings.directory, create=True)
     engine._check_folder(folder)         # the engine's own writability probe, now
@@ -368,7 +389,8 @@ def gpu_backend():
 def new_job(request: BakeRequest, on_progress=None) -> BakeJob:
     """The job of ``request`` on the backend the preference and the context allow."""
     cls = gpu_backend()
-    if cls is not None:
+    cells = any(o.is_cell for o in engine.parse_outputs(request.outputs))
+    if cls is not None and (not cells or engine.takes_cells(cls)):   # else numpy does the cells
         return GpuBakeJob(request, cls, on_progress)
     return BakeJob(request, on_progress)
 
@@ -479,7 +501,7 @@ class PPTBF_OT_bake(NodeTarget, bpy.types.Operator):
     bl_idname = "pptbf.bake"
     bl_label = "Bake PPTBF Maps"
     bl_description = ("Bake the maps of the PPTBF Texture node (masks, equalized, raw value, "
-                      "random) to image files, at up to 16384 x 16384 pixels")
+                      "random, cell outputs) to image files, at up to 16384 x 16384 pixels")
     bl_options = {'REGISTER'}
 
     __annotations__ = dict(
@@ -487,7 +509,8 @@ class PPTBF_OT_bake(NodeTarget, bpy.types.Operator):
         outputs=bpy.props.StringProperty(
             name="Outputs", default="", options={'SKIP_SAVE'},
             description="Outputs in the bake engine's syntax, e.g. 'mask,mask@0.3,mask_aa,"
-                        "random,pptbf,equalized' (scripts; when given, replaces the toggles)"))
+                        "random,pptbf,equalized,cell_id,cell_uv' (scripts; when given, "
+                        "replaces the toggles)"))
 
     _job = None
     _timer = None
