@@ -11,7 +11,8 @@
     also in a process without the add-on (Blender 5.x; 4.x renders an undefined node as nothing).
 (c) copy / delete / group / ungroup / revert around the node; no datablock left over.
 (d) enabling / disabling the extension three times leaves nothing behind.
-(e) EEVEE renders the preview image (not pink, not black), equal to its content.
+(e) EEVEE renders the preview images (not pink, not black), equal to their content (Random
+    from the Cells image, not interpolated).
 """
 
 from __future__ import annotations
@@ -288,6 +289,7 @@ osl_node = node.node_tree.nodes["PPTBF OSL"]
 checks["enum_to_script"] = (osl_node.inputs["tiling_type"].default_value == 6
                             and osl_node.inputs["window_shape"].default_value == 2)
 checks["preview_exists"] = node.node_tree.nodes["Preview"].image is not None
+checks["cells_image_exists"] = node.node_tree.nodes["Cells"].image is not None
 checks["inner_hidden"] = node.node_tree.name.startswith(".")
 # Vector: unlinked = UV, linked = the group input
 tc = S.tree.nodes.new("ShaderNodeTexCoord")
@@ -303,6 +305,8 @@ node2 = next(n for n in mat2.node_tree.nodes if n.bl_idname == H.NODE)
 checks["copy_independent_tree"] = node2.node_tree != node.node_tree
 checks["copy_independent_image"] = (node2.node_tree.nodes["Preview"].image
                                     != node.node_tree.nodes["Preview"].image)
+checks["copy_independent_cells_image"] = (node2.node_tree.nodes["Cells"].image
+                                          != node.node_tree.nodes["Cells"].image)
 checks["copy_keeps_values"] = (node2.tiling_type == "IRREGULAR"
                                and abs(node2.inputs["Jitter"].default_value - 0.25) < 1e-7)
 node2.tiling_type = "REGULAR"
@@ -347,8 +351,10 @@ freed = []
 for mat in list(bpy.data.materials):
     for n in [n for n in mat.node_tree.nodes if n.bl_idname == H.NODE]:
         inner, image = n.node_tree.name, n.node_tree.nodes["Preview"].image.name
-        mat.node_tree.nodes.remove(n)     # the free callback removes its group and image
-        freed.append(inner not in bpy.data.node_groups and image not in bpy.data.images)
+        cells = n.node_tree.nodes["Cells"].image.name
+        mat.node_tree.nodes.remove(n)     # the free callback removes its group and images
+        freed.append(inner not in bpy.data.node_groups and image not in bpy.data.images
+                     and cells not in bpy.data.images)
 checks["free_removes_inner"] = len(freed) == 3 and all(freed)
 after_delete = H.datablock_counts()
 bpy.data.orphans_purge(do_local_ids=True, do_linked_ids=True, do_recursive=True)
@@ -446,12 +452,15 @@ seconds = time.perf_counter() - t0
 px = H.render_result_pixels(scene)
 img = node.node_tree.nodes["Preview"].image
 prev = H.image_pixels(img)
+cells = H.image_pixels(node.node_tree.nodes["Cells"].image)
 # the preview image at 256 sampled (bilinear) at the render's pixel centres (i + 0.5)/128:
 # exactly between texels 2i and 2i + 1 -> the mean of 2 x 2 texels
 def at_centres(a):
     return 0.25 * (a[0::2, 0::2] + a[1::2, 0::2] + a[0::2, 1::2] + a[1::2, 1::2])
 ref_raw = at_centres(prev[..., 0])
-ref_rnd = at_centres(prev[..., 1])
+# Random: the Cells image (R), Closest: one of those 2 x 2 texels (the centre is on their
+# common corner), never a blend of them
+rnd_candidates = [cells[dj::2, di::2, 0] for dj in (0, 1) for di in (0, 1)]
 segs = eq.segments(*eq.curve_points(pv._samples[pv.params_signature(pv.node_params(node))][0],
                                      params["threshold"]))
 ref_mask = eq.mask(eq.apply(segs, ref_raw), params["threshold"])
@@ -461,11 +470,12 @@ tol = lambda a: 1e-3 * np.maximum(1.0, np.abs(a))     # the render buffer is hal
 res = dict(
     engine=r.engine, seconds=round(seconds, 1), preview_size=list(img.size),
     preview_is_numpy=bool(np.allclose(prev[..., 0], ref_np, atol=0, rtol=0)
-                          and np.allclose(prev[..., 1], ref_np_rnd, atol=0, rtol=0)),
+                          and np.allclose(cells[..., 0], ref_np_rnd, atol=0, rtol=0)),
     pink=bool(np.mean((px[..., 0] > 0.9) & (px[..., 1] < 0.1) & (px[..., 2] > 0.9)) > 0.5),
     black=bool(np.max(px[..., :3]) == 0.0),
     raw_ok=float(np.mean(np.abs(px[..., 0] - ref_raw) <= tol(ref_raw))),
-    random_ok=float(np.mean(np.abs(px[..., 1] - ref_rnd) <= tol(ref_rnd))),
+    random_ok=float(np.mean(np.any([np.abs(px[..., 1] - c) <= tol(c) for c in rnd_candidates],
+                                   axis=0))),
     mask_equal=float(np.mean((px[..., 2] > 0.5) == (ref_mask > 0.5))),
     mask_white=float(np.mean(px[..., 2] > 0.5)), coverage=params["threshold"],
 )

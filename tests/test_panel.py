@@ -132,7 +132,7 @@ ui.jittering = 0.125
 ui.resolution = 77
 ui.threshold = 0.42
 ui.window_shape = 'TRIANGULAR'
-r["written"] = [node.inputs["Jitter"].default_value, node.inputs["Resolution"].default_value,
+r["written"] = [node.inputs["Jitter"].default_value, node.inputs["Cell Size"].default_value,
                 node.inputs["Coverage"].default_value, node.window_shape]
 node.inputs["Aspect Ratio"].default_value = 2.5
 node.feature_bombing = 'PRIORITY'

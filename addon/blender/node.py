@@ -17,7 +17,7 @@ from bpy.app.handlers import persistent
 from . import node_tree as nt
 from . import preview
 
-__all__ = ["ShaderNodePPTBFTexture", "register", "unregister"]
+__all__ = ["ShaderNodePPTBFTexture", "draw_status", "register", "unregister"]
 
 
 def _on_enum(self, context):
@@ -33,6 +33,26 @@ def _on_enum(self, context):
             preview.request(self, sync=True, full=False)
     except Exception:
         traceback.print_exc()
+
+
+def _on_tileable(self, context):
+    try:
+        if self.node_tree is None:
+            return
+        if _shared(self):
+            preview.make_single_user(self)
+        nt.apply_tileable(self.node_tree, preview.node_params(self), self.tileable)
+        preview.mark_dirty()
+        if not preview.ui_mode():
+            preview.request(self, sync=True, full=False)
+    except Exception:
+        traceback.print_exc()
+
+
+TILEABLE_TOOLTIP = ("Make the pattern periodic on UV [0,1]^2 (seamless when the UV is "
+                    "repeated, the same in every engine): snaps the rotation to quarter "
+                    "turns, the zoom (400 / Cell Size) to an integer, and the aspect ratio and "
+                    "distortion frequency to match; what moved is shown below")
 
 
 def _enum_property(p):
@@ -81,13 +101,17 @@ class ShaderNodePPTBFTexture(bpy.types.ShaderNodeCustomGroup):
         name="Curve Signature", options={'HIDDEN'},
         description="Parameters and coverage the equalisation curve was built for")
 
+    tileable: bpy.props.BoolProperty(name="Tileable", default=False,
+                                     description=TILEABLE_TOOLTIP, update=_on_tileable)
+
     @classmethod
     def poll(cls, ntree):
         return ntree.bl_idname == "ShaderNodeTree"
 
     def init(self, context):
         image = preview.new_image()
-        tree = nt.build_inner_group(image)
+        cells = preview.new_cells_image() if hasattr(preview, "new_cells_image") else None
+        tree = nt.build_inner_group(image, cells)
         self.node_tree = tree
         nt.set_enum_inputs(tree, {p.name: int(p.default) for p in nt.ENUM_PARAMS})
         # The sample, curve and quick preview now: never pink, never black.
@@ -99,9 +123,11 @@ class ShaderNodePPTBFTexture(bpy.types.ShaderNodeCustomGroup):
         if tree is None:
             return
         new = tree.copy()
-        img = nt.inner_image(tree)
-        if img is not None:
-            nt.set_inner_image(new, img.copy())
+        for get, put in ((nt.inner_image, nt.set_inner_image),
+                         (nt.inner_cells_image, nt.set_inner_cells_image)):
+            img = get(tree)
+            if img is not None:
+                put(new, img.copy())
         # The copy gets its own inner group. When a whole data-block is copied (material,
         # node group), Blender calls this before it counts the copy's ID users: re-pointing
         # ``self`` would take from ``tree`` a user it was never given (4.x: the original's
@@ -125,14 +151,15 @@ class ShaderNodePPTBFTexture(bpy.types.ShaderNodeCustomGroup):
                 return            # still used elsewhere
         # (user counts are not reliable here: a custom group node assigned in init() counts
         # twice, so what still uses the group or image is looked up)
-        img = nt.inner_image(tree)
+        images = nt.fallback_images(tree)
         self.node_tree = None
         if tree.get(nt.TAG) == "inner":
             bpy.data.node_groups.remove(tree)
-        if img is not None and img.library is None and img.get(nt.TAG) == "preview" \
-                and not any(nt.inner_image(g) == img for g in bpy.data.node_groups
-                            if g.get(nt.TAG) == "inner"):
-            bpy.data.images.remove(img)
+        used = {i.name for g in bpy.data.node_groups if g.get(nt.TAG) == "inner"
+                for i in nt.fallback_images(g)}
+        for img in images:
+            if img.library is None and img.get(nt.TAG) in nt.IMAGE_ROLES and img.name not in used:
+                bpy.data.images.remove(img)
         nt.collect_garbage()
 
     def update(self):
@@ -151,19 +178,47 @@ class ShaderNodePPTBFTexture(bpy.types.ShaderNodeCustomGroup):
         if nt.vector_is_linked(tree) != linked:
             nt.set_vector_linked(tree, linked)
             _rewired.add(tree.name)
+        if self.tileable and tree.library is None:
+            # a snapped parameter (un)linked: it is held as a constant only while unlinked
+            socks = {p.name: self.inputs.get(p.label) for p in nt.SOCKET_PARAMS
+                     if p.name in nt.SNAPPED}
+            names = {n for n, s in socks.items() if s is not None and s.is_linked}
+            if nt.held_constants(tree) != set(nt.SNAPPED) - names:
+                nt.apply_tileable(tree, preview.node_params(self), True,
+                                  linked=names)
+                _rewired.add(tree.name)
 
     def draw_buttons(self, context, layout):
         col = layout.column(align=True)
         for p in nt.ENUM_PARAMS:
             col.prop(self, p.name, text="")
+        draw_status(self, layout)
 
     def draw_buttons_ext(self, context, layout):
         col = layout.column()
         for p in nt.ENUM_PARAMS:
             col.prop(self, p.name)
+        draw_status(self, layout)
         size = preview._preview_size_of(self)
         if size:
-            col.label(text=f"Preview: {size} x {size}", icon='IMAGE_DATA')
+            layout.label(text=f"Preview: {size} x {size}", icon='IMAGE_DATA')
+
+
+def draw_status(node, layout):
+    """Tileable (and what its snapping moved) and the linked-parameter warning; the node
+    body, its sidebar and the PPTBF panel draw this."""
+    col = layout.column(align=True)
+    col.prop(node, "tileable")
+    if node.tileable:
+        try:
+            moved = nt.tileable_params(preview.node_params(node))[3]
+        except ValueError as ex:        # not reachable by snapping (should not happen)
+            col.label(text=str(ex), icon='ERROR')
+            moved = {}
+        for line in nt.moved_text(moved):
+            col.label(text=line, icon='SNAP_ON')
+    for line in nt.linked_warning(node):
+        col.label(text=line, icon='ERROR')
 
 
 ShaderNodePPTBFTexture.__annotations__.update(

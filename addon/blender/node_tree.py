@@ -9,8 +9,10 @@
   its own output defaults are read (4.x; set to 0 after compiling), and the group
   output reads 0.
 * ``.PPTBF Texture`` — one per node (the node's ``node_tree``): the sockets generated from
-  the schema, the shared OSL group, the preview image, the fallback mixes, the
-  equalisation curve (sum of clamped ramps, three per vector Map Range node) and the mask.
+  the schema, the shared OSL group, the two fallback images ("Preview", Linear: pptbf and
+  the smooth per-pixel channels; "Cells", Closest: the per-cell channels), the fallback
+  mixes, the equalisation curve (sum of clamped ramps, three per vector Map Range node)
+  and the mask; Tileable (``apply_tileable``) sets the OSL group node's periodic inputs.
 """
 
 from __future__ import annotations
@@ -21,13 +23,18 @@ import re
 
 import bpy
 
-from ..core import equalize, schema
+import numpy as np
+
+from ..core import equalize, periodic, schema
 from . import osl_bake
 
 __all__ = [
     "shader_source", "ensure_osl_group", "build_inner_group", "set_enum_inputs",
-    "set_vector_linked", "set_curve", "inner_image", "SOCKET_PARAMS", "ENUM_PARAMS",
-    "OUTPUTS", "OSL_GROUP_NAME", "INNER_GROUP_NAME", "TEXT_NAME", "N_RAMP_NODES",
+    "set_vector_linked", "set_curve", "inner_image", "set_inner_image", "inner_cells_image",
+    "set_inner_cells_image", "fallback_images", "new_fallback_image", "apply_tileable",
+    "tileable_params", "moved_text", "linked_params", "linked_warning", "upgrade_osl_groups",
+    "upgrade_inner_groups", "SOCKET_PARAMS", "ENUM_PARAMS", "OUTPUTS", "OSL_GROUP_NAME",
+    "INNER_GROUP_NAME", "TEXT_NAME", "N_RAMP_NODES", "PERIOD_INPUTS",
 ]
 
 OSL_GROUP_NAME = ".PPTBF OSL"
@@ -43,12 +50,32 @@ SHIFT = (10.0, 10.0)
 SOCKET_PARAMS = tuple(p for p in schema.PARAMS if p.kind in ("float", "int")) + (schema.THRESHOLD,)
 # Parameters shown as dropdowns in the node body.
 ENUM_PARAMS = tuple(p for p in schema.PARAMS if p.kind == "enum")
+# The node's outputs, in this order: (name, socket type, tooltip).
 OUTPUTS = (
-    ("PPTBF", "Raw PPTBF value"),
-    ("Equalized", "Rank of the value in this structure's value distribution (0..1)"),
-    ("Mask", "1 inside the structure at the given Coverage (white fraction = Coverage)"),
-    ("Random", "Random value per cell of the point process"),
+    ("PPTBF", "NodeSocketFloat", "Raw PPTBF value"),
+    ("Equalized", "NodeSocketFloat",
+     "Rank of the value in this structure's value distribution (0..1)"),
+    ("Mask", "NodeSocketFloat",
+     "1 inside the structure at the given Coverage (white fraction = Coverage)"),
+    ("Random", "NodeSocketFloat", "Random value per cell of the point process (0..1)"),
+    ("Cell ID", "NodeSocketFloat",
+     "A stable integer per cell (as a float), the same in every engine; changes exactly "
+     "where Random does"),
+    ("Cell Position", "NodeSocketVector",
+     "The cell's point in the Vector input's space (UV when unlinked; z = 0): feed a "
+     "texture with it for one colour per cell"),
+    ("Cell UV", "NodeSocketVector",
+     "The shading point in the cell's own frame (rotation and aspect of the tiling; z = 0): "
+     "(0.5, 0.5) at the cell's point, a unit square covers the cell"),
+    ("Edge Distance", "NodeSocketFloat",
+     "Distance to the cell's boundary (0 on it), in Cell UV units"),
 )
+# Which script output and which fallback channel feeds each per-node output
+# (contract: "Preview" RGBA = pptbf, cell_uv_x, cell_uv_y, edge_distance; "Cells" RGBA =
+# random, cell_id, cell_position_x, cell_position_y).
+PREVIEW_NODE, CELLS_NODE = "Preview", "Cells"
+_OSL_OF = {"PPTBF": "PPTBF", "Random": "Random", "Cell ID": "CellID",
+           "Cell Position": "CellPosition", "Cell UV": "CellUV", "Edge Distance": "EdgeDistance"}
 N_SEGMENTS = equalize.MAX_POINTS - 1
 N_RAMP_NODES = -(-N_SEGMENTS // 3)
 
@@ -141,21 +168,62 @@ def _new_socket(tree, name, in_out, socket_type, description="", parent=None):
                                      socket_type=socket_type, parent=parent)
 
 
-def _osl_interface(tree):
-    """Vector, the 28 file parameters (schema names), domain_scale, shift -> 3 outputs."""
-    it = _new_socket(tree, "Vector", "INPUT", "NodeSocketVector")
-    it.hide_value = True
+# Periodic-mode inputs of the script (osl_bake.period_inputs; 0 = not periodic).
+PERIOD_INPUTS = ("period_x", "period_y", "period_ox", "period_oy") + tuple(
+    f"noise_{k}{m}" for m in range(4) for k in ("l", "ox", "oy"))
+# Script outputs the shared group passes on: name -> socket type (OSLActive last).
+OSL_OUTPUTS = (("PPTBF", "NodeSocketFloat"), ("Random", "NodeSocketFloat"),
+               ("CellID", "NodeSocketFloat"), ("CellPosition", "NodeSocketVector"),
+               ("CellUV", "NodeSocketVector"), ("EdgeDistance", "NodeSocketFloat"),
+               ("OSLActive", "NodeSocketFloat"))
+
+
+def _interface_sockets(tree, in_out):
+    return {i.name: i for i in tree.interface.items_tree
+            if i.item_type == 'SOCKET' and i.in_out == in_out}
+
+
+def _osl_interface(tree) -> bool:
+    """Vector, the 28 file parameters (schema names), domain_scale, shift, the period ints
+    -> the script's outputs. Adds what is missing (groups of older versions); whether
+    anything was added."""
+    have_in, have_out = _interface_sockets(tree, "INPUT"), _interface_sockets(tree, "OUTPUT")
+    added = False
+
+    def add_in(name, stype, value):
+        nonlocal added
+        if name in have_in:
+            return None
+        it = _new_socket(tree, name, "INPUT", stype)
+        if value is not None:
+            it.default_value = value
+        added = True
+        return it
+
+    it = add_in("Vector", "NodeSocketVector", None)
+    if it is not None:
+        it.hide_value = True
     for p in schema.PARAMS:
-        it = _new_socket(tree, p.name, "INPUT",
-                         "NodeSocketInt" if p.is_integer else "NodeSocketFloat")
-        it.default_value = int(p.default) if p.is_integer else float(p.default)
+        add_in(p.name, "NodeSocketInt" if p.is_integer else "NodeSocketFloat",
+               int(p.default) if p.is_integer else float(p.default))
     for name, value in (("domain_scale", DOMAIN_SCALE), ("shift_x", SHIFT[0]),
                         ("shift_y", SHIFT[1])):
-        it = _new_socket(tree, name, "INPUT", "NodeSocketFloat")
-        it.default_value = value
-    for name in ("PPTBF", "Random", "OSLActive"):
-        it = _new_socket(tree, name, "OUTPUT", "NodeSocketFloat")
-        it.default_value = 0.0     # what the group gives where the script does not run
+        add_in(name, "NodeSocketFloat", value)
+    for name in PERIOD_INPUTS:
+        add_in(name, "NodeSocketInt", 0)
+    for name, stype in OSL_OUTPUTS:
+        if name in have_out:
+            continue
+        it = _new_socket(tree, name, "OUTPUT", stype)
+        # what the group gives where the script does not run
+        it.default_value = (0.0, 0.0, 0.0) if stype == "NodeSocketVector" else 0.0
+        added = True
+    if added:      # OSLActive stays the last output (groups of older versions: appended)
+        items = list(tree.interface.items_tree)
+        act = _interface_sockets(tree, "OUTPUT").get("OSLActive")
+        if act is not None and items.index(act) != len(items) - 1:
+            tree.interface.move(act, len(items))
+    return added
 
 
 def _wire_osl_group(tree, script):
@@ -183,9 +251,14 @@ def ensure_osl_group():
     groups = _osl_groups()
     for g in groups:
         if g.get(SOURCE_HASH) == h:
+            if _osl_interface(g):          # a group of an older version: new sockets
+                script = g.nodes.get("PPTBF Script")
+                if script is not None:
+                    _wire_osl_group(g, script)
             return g
     if groups:
         tree = groups[0]
+        _osl_interface(tree)
     else:
         tree = bpy.data.node_groups.new(OSL_GROUP_NAME, "ShaderNodeTree")
         tree[TAG] = "osl"
@@ -234,8 +307,13 @@ def _zero_script_outputs(script):
     OSLActive = 1 the fallback mixes would pick the (then 0) script outputs, not the
     preview image, and the node would render black."""
     for sock in script.outputs:
-        if hasattr(sock, "default_value") and sock.default_value != 0.0:
-            sock.default_value = 0.0
+        if not hasattr(sock, "default_value"):
+            continue
+        if isinstance(sock.default_value, float):
+            if sock.default_value != 0.0:
+                sock.default_value = 0.0
+        elif any(x != 0.0 for x in sock.default_value):
+            sock.default_value = (0.0,) * len(sock.default_value)
 
 
 def collect_garbage():
@@ -249,24 +327,33 @@ def collect_garbage():
 
 
 def upgrade_osl_groups():
-    """Recompile the shared OSL groups whose source is not the installed one (file load)."""
+    """File load: recompile the shared OSL groups whose source is not the installed one,
+    add the sockets of newer versions, and upgrade the inner groups (``upgrade_inner_groups``)."""
     groups = _osl_groups()
-    if not groups:
-        return
-    src, h = _current_source()
-    for g in groups:
-        if g.get(SOURCE_HASH) != h:
-            _update_osl_group(g, src, h)
-        else:
+    if groups:
+        src, h = _current_source()
+        for g in groups:
+            added = _osl_interface(g)
+            if g.get(SOURCE_HASH) != h:
+                _update_osl_group(g, src, h)
+                continue
             script = g.nodes.get("PPTBF Script")
             if script is not None:
                 _zero_script_outputs(script)     # files saved before outputs defaulted to 0
+                if added:
+                    _wire_osl_group(g, script)
+    upgrade_inner_groups()
 
 
 # --- the per-node group ---------------------------------------------------------------------
 
 def _float_subtype(p):
     return "FACTOR" if (p.kind == "float" and p.min == 0.0 and p.max == 1.0) else None
+
+
+def param_tooltip(p) -> str:
+    """A parameter's tooltip: the schema description and the paper's symbol."""
+    return p.description + (f" (paper: {p.symbol})" if p.symbol else "")
 
 
 def _inner_interface(tree):
@@ -277,7 +364,7 @@ def _inner_interface(tree):
     for group in _PANELS:
         panels[group] = tree.interface.new_panel(group, default_closed=True)
     for p in SOCKET_PARAMS:
-        desc = p.description + (f" (paper: {p.symbol})" if p.symbol else "")
+        desc = param_tooltip(p)
         parent = panels.get(p.group)
         stype = "NodeSocketInt" if p.kind == "int" else "NodeSocketFloat"
         it = _new_socket(tree, p.label, "INPUT", stype, desc, parent)
@@ -297,9 +384,39 @@ def _inner_interface(tree):
     cov = next(i for i in tree.interface.items_tree
                if i.item_type == 'SOCKET' and i.in_out == 'INPUT' and i.name == schema.THRESHOLD.label)
     tree.interface.move(cov, 1)
-    for name, desc in OUTPUTS:
-        it = _new_socket(tree, name, "OUTPUT", "NodeSocketFloat", desc)
-        it.default_value = 0.0
+    _inner_outputs(tree)
+
+
+def _inner_outputs(tree) -> bool:
+    """The node's outputs (OUTPUTS), those missing appended in order; tooltips kept current."""
+    have = _interface_sockets(tree, "OUTPUT")
+    added = False
+    for name, stype, desc in OUTPUTS:
+        it = have.get(name)
+        if it is None:
+            it = _new_socket(tree, name, "OUTPUT", stype, desc)
+            it.default_value = (0.0, 0.0, 0.0) if stype == "NodeSocketVector" else 0.0
+            added = True
+        elif it.description != desc:
+            it.description = desc
+    return added
+
+
+def _upgrade_inner_interface(tree) -> bool:
+    """Groups saved by older versions: the "Resolution" socket is now "Cell Size" (same
+    socket, so values and links stay), tooltips current, the per-cell outputs added."""
+    changed = False
+    have = _interface_sockets(tree, "INPUT")
+    for p in SOCKET_PARAMS:
+        it = have.get(p.label)
+        if it is None and p.name == "resolution":
+            it = have.get("Resolution")
+            if it is not None:
+                it.name = p.label
+                changed = True
+        if it is not None and it.description != param_tooltip(p):
+            it.description = param_tooltip(p)
+    return _inner_outputs(tree) or changed
 
 
 def _sock(sockets, identifier):
@@ -319,8 +436,33 @@ def _node(tree, idname, name, location, label=None):
     return n
 
 
-def build_inner_group(image):
-    """A new ``.PPTBF Texture`` group using the shared OSL group and ``image`` (preview)."""
+IMAGE_ROLES = ("preview", "cells")      # TAG of the fallback images (node.free removes them)
+
+
+def new_fallback_image(name, size=128, role="preview"):
+    """A float fallback image as the contract wants it (Non-Color, channel-packed, full
+    float on the GPU), tagged so that the node's free() removes it."""
+    img = bpy.data.images.new(name, size, size, alpha=True, float_buffer=True)
+    img[TAG] = role
+    img.colorspace_settings.name = 'Non-Color'
+    img.alpha_mode = 'CHANNEL_PACKED'
+    if hasattr(img, "use_half_precision"):
+        img.use_half_precision = False   # full float on the GPU: ids and positions stay exact
+    return img
+
+
+def _new_cells_image(size):
+    """An all-zero Cells image, packed (the file carries it until the preview fills it)."""
+    img = new_fallback_image(".PPTBF Cells", size, "cells")
+    img.pixels.foreach_set([0.0] * (size * size * 4))
+    img.update()
+    img.pack()
+    return img
+
+
+def build_inner_group(image, cells_image=None):
+    """A new ``.PPTBF Texture`` group using the shared OSL group, ``image`` (the "Preview"
+    fallback) and ``cells_image`` (the "Cells" fallback; None: a new, empty one)."""
     osl = ensure_osl_group()
     tree = bpy.data.node_groups.new(INNER_GROUP_NAME, "ShaderNodeTree")
     tree[TAG] = "inner"
@@ -328,7 +470,7 @@ def build_inner_group(image):
     nodes, links = tree.nodes, tree.links
     gi = _node(tree, "NodeGroupInput", "Group Input", (-900, 0))
     go = _node(tree, "NodeGroupOutput", "Group Output", (1700, 0))
-    uv = _node(tree, "ShaderNodeTexCoord", "UV", (-900, 400))
+    _node(tree, "ShaderNodeTexCoord", "UV", (-900, 400))
 
     og = _node(tree, "ShaderNodeGroup", "PPTBF OSL", (-500, 0), "PPTBF (OSL)")
     og.node_tree = osl
@@ -337,27 +479,14 @@ def build_inner_group(image):
     og.inputs["shift_x"].default_value = SHIFT[0]
     og.inputs["shift_y"].default_value = SHIFT[1]
 
-    img = _node(tree, "ShaderNodeTexImage", "Preview", (-500, 500), "Preview (fallback)")
+    img = _node(tree, "ShaderNodeTexImage", PREVIEW_NODE, (-500, 500), "Preview (fallback)")
     img.image = image
     img.interpolation = 'Linear'
     img.extension = 'REPEAT'
     sep = _node(tree, "ShaderNodeSeparateColor", "Preview Channels", (-200, 500))
     links.new(img.outputs["Color"], sep.inputs[0])
-
-    def mix(name, y, a, b):
-        m = _node(tree, "ShaderNodeMix", name, (0, y))
-        m.data_type = 'FLOAT'
-        m.clamp_factor = True
-        _sock(m.inputs, "Factor_Float").default_value = 0.0
-        links.new(og.outputs["OSLActive"], _sock(m.inputs, "Factor_Float"))
-        links.new(a, _sock(m.inputs, "A_Float"))
-        links.new(b, _sock(m.inputs, "B_Float"))
-        return m
-
-    raw = mix("Mix PPTBF", 200, sep.outputs[0], og.outputs["PPTBF"])
-    rnd = mix("Mix Random", -200, sep.outputs[1], og.outputs["Random"])
-    links.new(_sock(raw.outputs, "Result_Float"), go.inputs["PPTBF"])
-    links.new(_sock(rnd.outputs, "Result_Float"), go.inputs["Random"])
+    _ensure_fallback(tree, cells_image)
+    raw = nodes["Mix PPTBF"]
 
     # Equalisation: E(x) = sum of clamped ramps, 3 per vector Map Range.
     comb = _node(tree, "ShaderNodeCombineXYZ", "Curve Input", (250, 200))
@@ -418,6 +547,77 @@ def build_inner_group(image):
     return tree
 
 
+def _mix(tree, name, location, kind):
+    m = _node(tree, "ShaderNodeMix", name, location)
+    m.data_type = kind
+    if kind == 'VECTOR':
+        m.factor_mode = 'UNIFORM'
+    m.clamp_factor = True
+    _sock(m.inputs, "Factor_Float").default_value = 0.0
+    return m
+
+
+def _ensure_fallback(tree, cells_image=None) -> bool:
+    """The "Cells" image (Closest: per-cell values never blended across cell borders) and
+    one mix per output: script output where OSL runs (OSLActive = 1), else the fallback
+    images' channels (see OUTPUTS). Creates what is missing (groups of older versions have
+    one image and two mixes), relinks what differs; whether anything changed."""
+    nodes, links = tree.nodes, tree.links
+    og, go, prev = nodes.get("PPTBF OSL"), nodes.get("Group Output"), nodes.get(PREVIEW_NODE)
+    psep = nodes.get("Preview Channels")
+    if og is None or go is None or prev is None or psep is None:
+        return False
+    changed = False
+    cells = nodes.get(CELLS_NODE)
+    if cells is None:
+        cells = _node(tree, "ShaderNodeTexImage", CELLS_NODE, (-500, 850), "Cells (fallback)")
+        size = prev.image.size[0] if prev.image is not None and prev.image.size[0] else 128
+        cells.image = cells_image if cells_image is not None else _new_cells_image(size)
+        cells.extension = 'REPEAT'
+        vec = prev.inputs["Vector"].links
+        if vec:
+            links.new(vec[0].from_socket, cells.inputs["Vector"])
+        changed = True
+    if cells.interpolation != 'Closest':
+        cells.interpolation = 'Closest'
+    csep = nodes.get("Cells Channels")
+    if csep is None:
+        csep = _node(tree, "ShaderNodeSeparateColor", "Cells Channels", (-200, 850))
+        changed = True
+    changed |= _relink(links, cells.outputs["Color"], csep.inputs[0])
+    vec2 = {}
+    for name, x, y, loc in (("Cell Position", csep.outputs[2], cells.outputs["Alpha"], 950),
+                            ("Cell UV", psep.outputs[1], psep.outputs[2], 650)):
+        comb = nodes.get(name + " Channels")
+        if comb is None:
+            comb = _node(tree, "ShaderNodeCombineXYZ", name + " Channels", (-50, loc))
+            comb.inputs[2].default_value = 0.0
+            comb.hide = True
+            changed = True
+        changed |= _relink(links, x, comb.inputs[0])
+        changed |= _relink(links, y, comb.inputs[1])
+        vec2[name] = comb.outputs[0]
+    fallback = {"PPTBF": psep.outputs[0], "Random": csep.outputs[0], "Cell ID": csep.outputs[1],
+                "Cell Position": vec2["Cell Position"], "Cell UV": vec2["Cell UV"],
+                "Edge Distance": prev.outputs["Alpha"]}
+    for k, (name, stype, _desc) in enumerate(o for o in OUTPUTS if o[0] in _OSL_OF):
+        kind = 'VECTOR' if stype == "NodeSocketVector" else 'FLOAT'
+        suffix = "Vector" if kind == 'VECTOR' else "Float"
+        m = nodes.get("Mix " + name)
+        if m is None:
+            m = _mix(tree, "Mix " + name, (0, 200 - 200 * k), kind)
+            changed = True
+        changed |= _relink(links, og.outputs["OSLActive"], _sock(m.inputs, "Factor_Float"))
+        changed |= _relink(links, fallback[name], _sock(m.inputs, "A_" + suffix))
+        src = og.outputs.get(_OSL_OF[name])
+        if src is not None:
+            changed |= _relink(links, src, _sock(m.inputs, "B_" + suffix))
+        dst = go.inputs.get(name)
+        if dst is not None:
+            changed |= _relink(links, _sock(m.outputs, "Result_" + suffix), dst)
+    return changed
+
+
 # --- parameter values held in the inner group (a file that renders without the add-on) -------
 #
 # The parameter values live on the node's sockets, which only the registered node type
@@ -459,6 +659,7 @@ def ensure_param_nodes(tree) -> bool:
     if og is None or cov is None:
         return False
     changed = False
+    held = held_constants(tree)
     x0, y0 = og.location.x - 170, og.location.y + 240
     absent = nodes.get(ABSENT_NODE)
     if absent is None:
@@ -497,7 +698,8 @@ def ensure_param_nodes(tree) -> bool:
         else:
             changed |= _relink(links, src, m.inputs[0])
             out = m.outputs[0]
-        changed |= _relink(links, out, dst)
+        if p.name not in held:           # Tileable holds it as a constant (apply_tileable)
+            changed |= _relink(links, out, dst)
     return changed
 
 
@@ -549,27 +751,28 @@ def vector_is_linked(tree) -> bool:
     return og.inputs["Vector"].links[0].from_node.bl_idname == "NodeGroupInput"
 
 
+def _vector_users(tree):
+    """The nodes reading the Vector: the script and both fallback images."""
+    nodes = tree.nodes
+    return [n for n in (nodes.get("PPTBF OSL"), nodes.get(PREVIEW_NODE), nodes.get(CELLS_NODE))
+            if n is not None]
+
+
 def set_vector_linked(tree, linked: bool):
-    """Feed the script and the preview with the group's Vector (linked) or the UV."""
+    """Feed the script and the fallback images with the group's Vector (linked) or the UV."""
     nodes, links = tree.nodes, tree.links
-    og, img = nodes.get("PPTBF OSL"), nodes.get("Preview")
-    if og is None or img is None:
+    if nodes.get("PPTBF OSL") is None or nodes.get(PREVIEW_NODE) is None:
         return
     src = nodes["Group Input"].outputs["Vector"] if linked else nodes["UV"].outputs["UV"]
-    for dst in (og.inputs["Vector"], img.inputs["Vector"]):
-        if dst.links and dst.links[0].from_socket == src:
-            continue
-        for link in list(dst.links):
-            links.remove(link)
-        links.new(src, dst)
+    for n in _vector_users(tree):
+        _relink(links, src, n.inputs["Vector"])
 
 
 def relink_vector(tree):
-    """Remove and add again the links feeding the script and the preview their Vector
-    (same wiring): makes Blender take note of them (see ``node.commit_rewired``)."""
-    nodes, links = tree.nodes, tree.links
-    for dst in (n.inputs["Vector"] for n in (nodes.get("PPTBF OSL"), nodes.get("Preview"))
-                if n is not None):
+    """Remove and add again the links feeding the script and the fallback images their
+    Vector (same wiring): makes Blender take note of them (see ``node.commit_rewired``)."""
+    links = tree.links
+    for dst in (n.inputs["Vector"] for n in _vector_users(tree)):
         if not dst.links:
             continue
         src = dst.links[0].from_socket
@@ -606,12 +809,206 @@ def set_curve(tree, segs):
             hi.inputs[1].default_value = vals["To_Max_FLOAT3"]
 
 
-def inner_image(tree):
-    node = tree.nodes.get("Preview") if tree is not None else None
+def _image_of(tree, name):
+    node = tree.nodes.get(name) if tree is not None else None
     return node.image if node is not None else None
 
 
-def set_inner_image(tree, image):
-    node = tree.nodes.get("Preview")
-    if node is not None:
+def _set_image_of(tree, name, image):
+    node = tree.nodes.get(name) if tree is not None else None
+    if node is not None and node.image != image:
         node.image = image
+
+
+def inner_image(tree):
+    """The "Preview" image: RGBA = (pptbf, cell_uv_x, cell_uv_y, edge_distance), Linear."""
+    return _image_of(tree, PREVIEW_NODE)
+
+
+def set_inner_image(tree, image):
+    _set_image_of(tree, PREVIEW_NODE, image)
+
+
+def inner_cells_image(tree):
+    """The "Cells" image: RGBA = (random, cell_id, cell_position_x, cell_position_y), Closest."""
+    return _image_of(tree, CELLS_NODE)
+
+
+def set_inner_cells_image(tree, image):
+    _set_image_of(tree, CELLS_NODE, image)
+
+
+def fallback_images(tree) -> list:
+    """Both fallback images of an inner group (those it has)."""
+    return [img for img in (inner_image(tree), inner_cells_image(tree)) if img is not None]
+
+
+# --- files of older versions ------------------------------------------------------------------
+
+def upgrade_inner_group(tree) -> bool:
+    """Bring an inner group saved by an older version up to date (the "Cell Size" name,
+    the per-cell outputs, the Cells image and its mixes, the period inputs); values kept.
+    Whether anything changed."""
+    if tree is None or tree.library is not None or tree.get(TAG) != "inner":
+        return False
+    changed = _upgrade_inner_interface(tree)
+    changed |= _ensure_fallback(tree)
+    changed |= ensure_param_nodes(tree)
+    return changed
+
+
+def _pptbf_nodes():
+    """(tree, node) of every PPTBF node in local data (no import of ``preview``: it imports us)."""
+    for coll in (bpy.data.materials, bpy.data.node_groups, bpy.data.worlds, bpy.data.lights,
+                 bpy.data.linestyles):
+        for idb in coll:
+            if idb.library is not None:
+                continue
+            t = idb if isinstance(idb, bpy.types.NodeTree) else getattr(idb, "node_tree", None)
+            if t is None or t.get(TAG) is not None:
+                continue
+            for n in t.nodes:
+                if n.bl_idname == NODE_IDNAME:
+                    yield t, n
+
+
+def upgrade_inner_groups() -> list:
+    """Upgrade every inner group of the file (see ``upgrade_inner_group``); the nodes of
+    upgraded groups get their previews rendered again (their images hold the old layout)."""
+    done = [g.name for g in bpy.data.node_groups if upgrade_inner_group(g)]
+    if done:
+        for _t, n in _pptbf_nodes():
+            if n.node_tree is not None and n.node_tree.name in done:
+                n.preview_signature = ""
+    return done
+
+
+# --- Tileable ---------------------------------------------------------------------------------
+#
+# The node's Tileable mode evaluates the periodic version of its parameters
+# (``periodic.tileable``): rotation, aspect and distortion frequency are snapped, the zoom
+# is made an integer through ``domain_scale`` (OSL's zoom = domain_scale / resolution) and
+# the period ints are set. The snapped values go to the OSL group node as constants instead
+# of the links from their "Param" nodes -- only for unlinked sockets (a linked value can't
+# be snapped; the node says so). The tree remembers which inputs it holds as constants, so
+# that ``ensure_param_nodes`` (before every save) leaves them alone.
+SNAPPED = ("rotation", "aspect_ratio", "turbulence_frequency")
+TILE_CONSTANTS = "pptbf_tile_constants"    # tree property: "name,name" held as constants
+NODE_IDNAME = "ShaderNodePPTBFTexture"
+
+
+def _zoom_of(params):
+    return np.float32(DOMAIN_SCALE) / np.float32(int(params["resolution"]))
+
+
+def tileable_params(params):
+    """``periodic.tileable`` of a node parameter set on UV: (params2, zoom2, period, moved);
+    ``moved`` also gives the Cell Size the integer zoom means (as the seamless bake does)."""
+    params2, zoom2, period, moved = periodic.tileable(params, _zoom_of(params), SHIFT)
+    if "zoom" in moved:
+        moved["resolution"] = (float(params["resolution"]), DOMAIN_SCALE / float(zoom2))
+    return params2, zoom2, period, moved
+
+
+def _put(sock, value) -> bool:
+    if sock is None or sock.default_value == value:
+        return False
+    sock.default_value = value
+    return True
+
+
+def _owner_node(tree):
+    for _t, n in _pptbf_nodes():
+        if n.node_tree == tree:
+            return n
+    return None
+
+
+def _linked_names(tree) -> set:
+    node = _owner_node(tree)
+    return {p.name for p in SOCKET_PARAMS if node is not None and p.index is not None
+            and node.inputs.get(p.label) is not None and node.inputs[p.label].is_linked}
+
+
+def apply_tileable(tree, params: dict, on: bool, linked=None) -> dict:
+    """Set the OSL group node of ``tree`` to the Tileable version of ``params`` (``on``) or
+    back to the normal wiring; returns ``moved`` ({} when off). Idempotent, writes only what
+    differs. ``linked``: schema names of the node's linked sockets (None: looked up)."""
+    og = tree.nodes.get("PPTBF OSL") if tree is not None else None
+    if og is None:
+        return {}
+    if not on:
+        if tree.get(TILE_CONSTANTS) is not None:
+            del tree[TILE_CONSTANTS]
+        ensure_param_nodes(tree)           # the snapped inputs linked again
+        _put(og.inputs.get("domain_scale"), DOMAIN_SCALE)
+        for name in PERIOD_INPUTS:
+            _put(og.inputs.get(name), 0)
+        return {}
+    try:
+        params2, zoom2, period, moved = tileable_params(params)
+    except ValueError:       # no periodic version (the node body says why): plain wiring
+        return apply_tileable(tree, params, False)
+    if linked is None:
+        linked = _linked_names(tree)
+    constants = [n for n in SNAPPED if n not in linked]
+    if tree.get(TILE_CONSTANTS) != ",".join(constants):
+        tree[TILE_CONSTANTS] = ",".join(constants)
+    ensure_param_nodes(tree)               # linked snapped inputs: their links stay
+    for name in constants:
+        sock = og.inputs[name]
+        for link in list(sock.links):
+            tree.links.remove(link)
+        _put(sock, float(params2[name]))
+    _put(og.inputs.get("domain_scale"),
+         osl_bake.domain_scale_for(zoom2, int(params2["resolution"])))
+    for name, value in osl_bake.period_inputs(period).items():
+        _put(og.inputs.get(name), value)
+    return moved
+
+
+def held_constants(tree) -> set:
+    """Names of the snapped inputs that Tileable holds as constants in ``tree``."""
+    s = tree.get(TILE_CONSTANTS) if tree is not None else None
+    return set(s.split(",")) if s else set()
+
+
+def moved_text(moved: dict) -> list:
+    """What the Tileable snapping moved, one line each: "Cell Size 37 -> 36.36 (zoom 11)"."""
+    lines = []
+    for name, (a, b) in moved.items():
+        if name == "zoom":
+            continue
+        if name == "resolution":
+            lines.append(f"{schema.BY_NAME[name].label} {a:.4g} -> {b:.4g} "
+                         f"(zoom {moved['zoom'][1]:g})")
+        else:
+            lines.append(f"{schema.BY_NAME[name].label} {a:.4g} -> {b:.4g}")
+    return lines
+
+
+def linked_params(node) -> list:
+    """Labels of the node's linked parameter sockets (not Vector, not Coverage: the fallback
+    handles those): values only Cycles with OSL evaluates per point."""
+    out = []
+    for p in SOCKET_PARAMS:
+        sock = node.inputs.get(p.label) if p.index is not None else None
+        if sock is not None and sock.is_linked:
+            out.append(p.label)
+    return out
+
+
+def linked_warning(node) -> list:
+    """The node's warning lines (empty: nothing to say): linked parameters are evaluated by
+    Cycles with OSL only; with Tileable, linked snapped parameters are not snapped."""
+    labels = linked_params(node)
+    if not labels:
+        return []
+    lines = ["Linked: " + ", ".join(labels) + " -- Cycles OSL only"]
+    if getattr(node, "tileable", False):
+        unsnapped = [schema.BY_NAME[n].label for n in SNAPPED + ("resolution",)
+                     if schema.BY_NAME[n].label in labels]
+        if unsnapped:
+            lines.append("Tileable: " + ", ".join(unsnapped) + " linked, not snapped "
+                         "(not periodic)")
+    return lines

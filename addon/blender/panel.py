@@ -25,7 +25,7 @@ from ..core import schema
 from ..core import threshold as thr
 from . import node_tree as nt
 from . import preferences, preview
-from .node import ShaderNodePPTBFTexture
+from .node import ShaderNodePPTBFTexture, draw_status
 from .operators import bake as bake_op
 from .operators import presets as presets_op
 from . import preset_library as lib
@@ -263,6 +263,7 @@ class PPTBF_PT_node(_Base, bpy.types.Panel):
         if _preview_pending(node):
             layout.label(text="Updating preview...", icon='TIME')
             _schedule_redraw()
+        draw_status(node, layout)        # Tileable, what it moved, linked-parameter warning
 
         row = layout.row(align=True)
         row.menu(PPTBF_MT_presets.bl_idname, text=presets_op.last_applied(node) or "Presets",
@@ -294,7 +295,7 @@ class _GroupPanel(_Base):
                 if linked:
                     row = col.row()
                     row.active = False
-                    row.label(text=f"{p.label}: linked", icon='LINKED')
+                    row.label(text=f"{p.label}: linked (Cycles OSL only)", icon='LINKED')
                 else:
                     col.prop(ui, p.name)
 
@@ -335,6 +336,11 @@ class PPTBF_PT_bake(_Base, bpy.types.Panel):
         col.prop(s, "use_equalized")
         col.prop(s, "use_pptbf")
         col.prop(s, "use_random")
+        col = layout.column(heading="Cells", align=True)
+        col.prop(s, "use_cell_id")
+        col.prop(s, "use_cell_position")
+        col.prop(s, "use_cell_uv")
+        col.prop(s, "use_edge_distance")
         sub = layout.column()
         sub.active = s.use_mask or s.use_mask_aa
         sub.prop(s, "mask_coverages")
@@ -420,8 +426,12 @@ def register():
     global _previews
     for cls in CLASSES:
         bpy.utils.register_class(cls)
-    setattr(ShaderNodePPTBFTexture, UI_PROP, bpy.props.PointerProperty(type=PPTBF_PG_node_ui))
-    bpy.types.Scene.pptbf_bake = bpy.props.PointerProperty(type=PPTBF_PG_bake_settings)
+    setattr(ShaderNodePPTBFTexture, UI_PROP, bpy.props.PointerProperty(
+        type=PPTBF_PG_node_ui, name="PPTBF Parameters",
+        description="The node's parameters as shown in the PPTBF sidebar tab"))
+    bpy.types.Scene.pptbf_bake = bpy.props.PointerProperty(
+        type=PPTBF_PG_bake_settings, name="PPTBF Bake",
+        description="Settings of the PPTBF sidebar tab's Bake panel")
     _previews = bpy.utils.previews.new()
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import bpy
 
+from ...core import params_io
 from ...core.errors import OutputError, ParamError
 from .. import params as P
 from .. import preset_library as lib
@@ -38,7 +39,9 @@ class PPTBF_OT_preset_apply(NodeTarget, bpy.types.Operator):
     bl_description = "Set every parameter of the PPTBF Texture node from a preset"
     bl_options = {'REGISTER', 'UNDO'}
 
-    source: bpy.props.EnumProperty(name="Source", items=_SOURCES, default=lib.BUILTIN)
+    source: bpy.props.EnumProperty(name="Source", items=_SOURCES, default=lib.BUILTIN,
+                                   description="Where the preset comes from: shipped with "
+                                               "the extension, or saved by you")
     preset: bpy.props.StringProperty(name="Preset",
                                      description="File name of the preset, without .json")
 
@@ -57,10 +60,13 @@ class PPTBF_OT_preset_apply(NodeTarget, bpy.types.Operator):
         try:
             pr = lib.get_preset(self.source, self.preset)
             params = lib.load(pr)
+            tileable = params_io.read_tileable(pr.path)
             values = P.apply_params(ref.node, params, pr.path)
         except (LookupError, ParamError) as ex:
             self.report({'ERROR'}, one_line(ex))
             return {'CANCELLED'}
+        if tileable and not ref.node.tileable:     # a preset made to tile turns Tileable on
+            ref.node.tileable = True
         if ref.node.node_tree is not None:
             _last[ref.node.node_tree.name] = (pr.name, values)
         self.report({'INFO'}, f"PPTBF: applied preset '{pr.name}' to {ref.node.name}")
@@ -95,6 +101,9 @@ class PPTBF_OT_preset_add(NodeTarget, bpy.types.Operator):
         params = P.node_params(ref.node)
         try:
             pr = lib.save_user_preset(params, self.name, self.preset_description)
+            if ref.node.tileable:     # the preset remembers the option ("tileable": true)
+                params_io.write_preset(pr.path, params, name=pr.name,
+                                       description=self.preset_description, tileable=True)
         except (ValueError, OutputError, OSError) as ex:
             self.report({'ERROR'}, one_line(ex))
             return {'CANCELLED'}
