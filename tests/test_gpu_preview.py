@@ -9,7 +9,9 @@ Mesa llvmpipe.
     pixels, Mask >= 99.5 % equal), and = the authors' kernel (oracle) on 3 files at 256²;
 (b) the UI refresh path (simulated: the test drives the timer): a parameter change
     updates the preview by GPU bands -- its pixels change and equal the numpy image of the
-    new parameters; an EEVEE render then shows it (= numpy at the render's pixel centres);
+    new parameters, the cell channels of the "Cells" and "Preview" images too; an EEVEE
+    render then shows it (PPTBF = numpy at the render's pixel centres, Random = one of the
+    nearest texels' values, never a blend: the Cells image is looked up Closest);
     with the preference "CPU (numpy)" the worker thread renders it instead, and after a
     shader the driver rejects (a real compile error) the CPU reference takes over.
 The refresh latency is printed (it is a measurement, not asserted: bench/bench_preview.py).
@@ -62,7 +64,8 @@ pv.flush(full=True)
 img = node.node_tree.nodes["Preview"].image
 ref, ref_r = pv.numpy_preview(pv.node_params(node), img.size[0])
 px = H.image_pixels(img)
-res["preview_before_is_numpy"] = bool(np.array_equal(px[..., 0], ref) and np.array_equal(px[..., 1], ref_r))
+cpx = H.image_pixels(node.node_tree.nodes["Cells"].image)
+res["preview_before_is_numpy"] = bool(np.array_equal(px[..., 0], ref) and np.array_equal(cpx[..., 0], ref_r))
 t0 = time.perf_counter()
 bpy.ops.render.render(write_still=False)        # initialises the GPU (background mode)
 res["eevee_init_s"] = round(time.perf_counter() - t0, 1)
@@ -151,6 +154,7 @@ def event_loop(timeout=600):
     return dict(latency=round(time.perf_counter() - t0, 3), ticks=len(ticks),
                 worst_tick=round(max(ticks or [0]), 3))
 
+CH = {{n: k for k, n in enumerate(H.sub("addon.core.evaluators").CELL_CHANNELS)}}
 def change(f):
     img = node.node_tree.nodes["Preview"].image
     before = H.image_pixels(img).copy()
@@ -161,13 +165,21 @@ def change(f):
     loop = event_loop()
     img = node.node_tree.nodes["Preview"].image
     after = H.image_pixels(img)
-    ref, ref_r = pv.numpy_preview(pv.node_params(node), img.size[0])
+    cells = H.image_pixels(node.node_tree.nodes["Cells"].image)
+    ref, ref_r, ref_c = pv.numpy_preview(pv.node_params(node), img.size[0], cells=True)
     m = float(np.max(ref))
+    near = lambda a, b: float(np.mean(np.abs(a - b) <= 1e-4))
     new = {{k: pv.render_counts[k] - counts.get(k, 0) for k in pv.render_counts}}
     return dict(file=os.path.basename(f), dirty=dirty, size=list(img.size), renders=new,
                 changed=float(np.mean(after[..., 0] != before[..., 0])),
                 within=float(np.mean(np.abs(after[..., 0] - ref) <= 1e-4 * m)),
-                random=float(np.mean(np.abs(after[..., 1] - ref_r) <= 1e-4)),
+                random=near(cells[..., 0], ref_r),
+                cell_id=float(np.mean(cells[..., 1] == ref_c[CH["cell_id"]])),
+                cell_position=min(near(cells[..., 2], ref_c[CH["cell_position_x"]]),
+                                  near(cells[..., 3], ref_c[CH["cell_position_y"]])),
+                cell_uv=min(near(after[..., 1], ref_c[CH["cell_uv_x"]]),
+                            near(after[..., 2], ref_c[CH["cell_uv_y"]])),
+                edge_distance=near(after[..., 3], ref_c[CH["edge_distance"]]),
                 signature_current=node.preview_signature.endswith("|256"), **loop)
 
 res = dict(gpu=[change(f) for f in {files[5:8]!r}])
@@ -183,14 +195,16 @@ img = node.node_tree.nodes["Preview"].image
 ref, ref_r = pv.numpy_preview(pv.node_params(node), img.size[0])
 def at_centres(a):   # the 256² image sampled (bilinear) at (i + 0.5)/128: mean of 2 x 2 texels
     return 0.25 * (a[0::2, 0::2] + a[1::2, 0::2] + a[0::2, 1::2] + a[1::2, 1::2])
-ref_raw, ref_rnd = at_centres(ref), at_centres(ref_r)
+def closest_candidates(a):   # Closest at (i + 0.5)/128 = a texel corner: one of the 2 x 2 texels
+    return np.stack([a[0::2, 0::2], a[1::2, 0::2], a[0::2, 1::2], a[1::2, 1::2]])
+ref_raw, ref_rnd = at_centres(ref), closest_candidates(ref_r)
 params = pv.node_params(node)
 segs = eq.segments(*eq.curve_points(pv._samples[pv.params_signature(params)][0], params["threshold"]))
 ref_mask = eq.mask(eq.apply(segs, ref_raw), params["threshold"])
 tol = lambda a: 1e-3 * np.maximum(1.0, np.abs(a))     # the render buffer is half float
 res["eevee"] = dict(
     raw_ok=float(np.mean(np.abs(px[..., 0] - ref_raw) <= tol(ref_raw))),
-    random_ok=float(np.mean(np.abs(px[..., 1] - ref_rnd) <= tol(ref_rnd))),
+    random_ok=float(np.mean(np.any(np.abs(px[..., 1] - ref_rnd) <= tol(ref_rnd), axis=0))),
     mask_equal=float(np.mean((px[..., 2] > 0.5) == (ref_mask > 0.5))),
     mask_white=float(np.mean(px[..., 2] > 0.5)), ref_white=float(np.mean(ref_mask > 0.5)))
 # a shader the driver rejects (a real compile error): GPUUnavailable, then numpy from there on
@@ -213,9 +227,12 @@ print("RESULT " + json.dumps(res))
         assert row["size"] == [256, 256] and row["signature_current"], row
         assert row["changed"] > 0.5, row
         assert row["within"] >= 0.999 and row["random"] >= 0.999, row
+        assert row["cell_id"] >= 0.999 and row["cell_position"] >= 0.999, row
+        assert row["cell_uv"] >= 0.999 and row["edge_distance"] >= 0.999, row
     row = r["numpy"]
     assert row["renders"].get("numpy", 0) == 2 and row["renders"].get("glsl", 0) == 0, row
     assert row["changed"] > 0.5 and row["within"] == 1.0 and row["random"] == 1.0, row
+    assert row["cell_id"] == 1.0 and row["cell_uv"] == 1.0 and row["edge_distance"] == 1.0, row
     assert r["bad_shader"] == "unavailable" and r["available_after_failure"] is False, r
     row = r["after_failure"]      # never pink, never black: the CPU reference takes over
     assert row["renders"].get("numpy", 0) == 2 and row["renders"].get("glsl", 0) == 0, row

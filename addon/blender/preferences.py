@@ -6,14 +6,30 @@ from __future__ import annotations
 
 import bpy
 
-__all__ = ["PPTBFPreferences", "ADDON_ID", "preview_resolution", "preview_backend", "bake_backend",
-           "get", "register", "unregister"]
+__all__ = ["PPTBFPreferences", "ADDON_ID", "preview_resolution", "auto_resolution", "scene_resolution",
+           "preview_backend", "bake_backend", "get", "register", "unregister"]
 
 # The extension's package (``bl_ext.<repository>.pptbf``, or ``pptbf`` when imported directly).
 ADDON_ID = __package__.rsplit(".addon.blender", 1)[0] if __package__ else "pptbf"
 
-RESOLUTIONS = (256, 512, 1024, 2048)
-DEFAULT_RESOLUTION = 1024
+RESOLUTIONS = (256, 512, 1024, 2048, 4096)
+AUTO = 'AUTO'
+DEFAULT_RESOLUTION = 1024        # Auto without a scene; the old fixed default
+AUTO_RANGE = (1024, 4096)
+
+
+def auto_resolution(resolution_x: int, resolution_y: int, percentage: int = 100) -> int:
+    """Preview size for a render of ``resolution_x`` x ``resolution_y`` at ``percentage``:
+    the next power of two >= the larger rendered dimension, clamped to [1024, 4096].
+
+    A plane filling the frame then gets at least one preview texel per rendered pixel (up
+    to 4096), so the lookup is not visibly softer than the OSL render; 1024 below that
+    keeps close-ups usable, 4096 bounds memory (4096² x 2 float RGBA images = 512 MiB)."""
+    px = max(int(resolution_x), int(resolution_y)) * max(1, int(percentage)) / 100.0
+    size = 1
+    while size < px:
+        size *= 2
+    return min(max(size, AUTO_RANGE[0]), AUTO_RANGE[1])
 
 
 def _on_resolution(self, context):
@@ -26,11 +42,13 @@ class PPTBFPreferences(bpy.types.AddonPreferences):
 
     preview_resolution: bpy.props.EnumProperty(
         name="Preview Resolution",
-        description="Size of the preview image of the PPTBF Texture node: what EEVEE, the "
+        description="Size of the preview images of the PPTBF Texture node: what EEVEE, the "
                     "viewport and Cycles without OSL show (a quick 128x128 preview is shown "
                     "first after every change)",
-        items=[(str(r), f"{r} x {r}", f"{r} x {r} pixels") for r in RESOLUTIONS],
-        default=str(DEFAULT_RESOLUTION),
+        items=[(AUTO, "Auto", "From the scene's render resolution: the next power of two "
+                "at or above the larger rendered dimension (x percentage), 1024 to 4096")]
+        + [(str(r), f"{r} x {r}", f"{r} x {r} pixels") for r in RESOLUTIONS],
+        default=AUTO,
         update=_on_resolution,
     )
 
@@ -76,14 +94,27 @@ def get():
     return getattr(addon, "preferences", None) if addon is not None else None
 
 
-def preview_resolution() -> int:
+def scene_resolution(scene) -> int:
+    """:func:`auto_resolution` of ``scene``'s render settings (None: the default)."""
+    r = getattr(scene, "render", None)
+    if r is None:
+        return DEFAULT_RESOLUTION
+    return auto_resolution(r.resolution_x, r.resolution_y, r.resolution_percentage)
+
+
+def preview_resolution(scene=None) -> int:
+    """The preview size: the preference, or with Auto that of ``scene`` (default: the
+    context's scene)."""
     prefs = get()
-    if prefs is None:
-        return DEFAULT_RESOLUTION
-    try:
-        return int(prefs.preview_resolution)
-    except (TypeError, ValueError):
-        return DEFAULT_RESOLUTION
+    value = getattr(prefs, "preview_resolution", AUTO) if prefs is not None else AUTO
+    if value != AUTO:
+        try:
+            return int(value)
+        except (TypeError, ValueError):
+            pass
+    if scene is None:
+        scene = getattr(bpy.context, "scene", None)
+    return scene_resolution(scene)
 
 
 def preview_backend() -> str:

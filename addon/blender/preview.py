@@ -1,9 +1,13 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Preview images and equalisation curves of the "PPTBF Texture" nodes.
 
-Every node owns a float image (R = raw PPTBF, G = Random, packed into the .blend) that
-EEVEE, the viewport and Cycles without OSL show, and an equalisation curve built from the
-structure's value distribution. Both are computed from the node's parameters by
+Every node owns two float images (packed into the .blend) that EEVEE, the viewport and
+Cycles without OSL show -- "Preview" RGBA = (PPTBF, Cell UV x, Cell UV y, Edge Distance),
+looked up Linear, and "Cells" RGBA = (Random, Cell ID, Cell Position x, y), looked up
+Closest so that per-cell values are never blended across cell borders -- and an
+equalisation curve built from the structure's value distribution. With the node's
+``tileable`` option they show the periodic version of the pattern (``periodic.tileable``),
+the same function the OSL computes then. All are computed from the node's parameters by
 
 * the GLSL PPTBF in Blender's ``gpu`` module (:mod:`.gpu_glsl`) wherever a GPU context exists
   (the UI; background mode once the GPU is initialised), in the main thread: the 128² sample
@@ -12,13 +16,15 @@ structure's value distribution. Both are computed from the node's parameters by
   thread;
 * or a renderer set by :func:`set_renderer` (tests, scripts), in the worker thread:
 
-    renderer(params, size) -> (pptbf, random)
+    renderer(params, size) -> (pptbf, random[, cells])
 
 two float32 (size, size) arrays indexed [j, i] holding the values at the *pixel centres*
 (u, v) = ((i + 0.5)/size, (j + 0.5)/size) of the UV square, in the project's "uv" domain
-(zoom = 400 / resolution), project tables. A renderer may take a keyword argument
-``cancelled`` (a callable returning True when the result is no longer wanted) and raise
-:class:`Cancelled`.
+(zoom = 400 / resolution), project tables, and optionally the (6, size, size) cell channels
+(``evaluators.CELL_CHANNELS``; zeros when left out). A renderer may take keyword arguments
+``cancelled`` (a callable returning True when the result is no longer wanted; it may raise
+:class:`Cancelled`), ``zoom`` and ``period`` (tileable nodes: the snapped zoom and the
+``periodic.Period``; ``params`` are then the snapped parameters).
 
 Refresh. A ``depsgraph_update_post`` handler notices parameter changes (signatures of
 the parameters are kept on the node); after a short debounce (``bpy.app.timers``) the
@@ -27,7 +33,12 @@ preview (add-on preferences) are rendered -- by GPU bands in timer ticks of abou
 :data:`TICK_BUDGET_S`, or by the worker thread whose results the timer applies in the main
 thread. Without a UI (``bpy.app.background``) the sample and curve are updated
 synchronously at every change, and the full previews before a render that shows them
-(``render_pre``: any engine but Cycles with OSL). :func:`flush` does everything now.
+(``render_pre``: any engine but Cycles with OSL) -- only those of the nodes the rendered
+scene uses (``scene_nodes``), with a log line for each of them with linked parameters.
+Before every save (``save_pre``, UI and background) every node gets its full-resolution
+previews, so a saved file never carries the 128² sample. The resolution is the preference,
+or with Auto one that follows the scene's render size (``preferences.auto_resolution``).
+:func:`flush` does everything now.
 :func:`simulate_ui` runs the UI path without a UI (tests and the latency benchmark drive
 :func:`tick` themselves).
 """
@@ -45,22 +56,26 @@ import numpy as np
 import bpy
 from bpy.app.handlers import persistent
 
-from ..core import equalize, evaluator, schema
+from ..core import equalize, evaluator, evaluators, schema
 from . import gpu_glsl
 from . import node_tree as nt
 from . import preferences
+from . import scene_nodes
 
 __all__ = [
-    "NODE_IDNAME", "Cancelled", "numpy_preview", "set_renderer", "render_preview",
-    "node_params", "params_signature", "iter_nodes", "request", "request_all", "flush",
-    "sync_all", "new_image", "SAMPLE_SIZE", "uses_gpu", "simulate_ui", "ui_mode", "tick",
-    "pending", "render_counts",
+    "NODE_IDNAME", "Cancelled", "Spec", "preview_spec", "numpy_preview", "set_renderer",
+    "render_preview", "node_params", "params_signature", "node_signature", "iter_nodes",
+    "request", "request_all", "flush", "sync_all", "new_image", "new_cells_image",
+    "write_image", "SAMPLE_SIZE", "uses_gpu", "simulate_ui", "ui_mode", "tick", "pending",
+    "render_counts", "linked_warning", "prepare_render", "prepare_save",
 ]
 
 NODE_IDNAME = "ShaderNodePPTBFTexture"
 SAMPLE_SIZE = equalize.SAMPLE_SIZE
 DEBOUNCE_S = 0.15
 TICK_BUDGET_S = 0.05    # GPU work per timer tick in the UI (then the event loop runs again)
+N_CELLS = len(evaluators.CELL_CHANNELS)
+_C = {name: k for k, name in enumerate(evaluators.CELL_CHANNELS)}
 _F = np.float32
 
 
@@ -70,26 +85,60 @@ class Cancelled(Exception):
 
 # --- renderer -------------------------------------------------------------------------------
 
-def numpy_preview(params, size, cancelled=None):
-    """The numpy reference at the pixel centres of a size x size image (uv domain)."""
+class Spec(tuple):
+    """What a node's preview shows: ``(params, zoom, period)`` -- the evaluated parameter set,
+    its uv-domain zoom (400 / resolution) and, for a tileable node, the snapped parameters,
+    integer zoom and ``periodic.Period`` of ``periodic.tileable`` (else period None)."""
+
+    __slots__ = ()
+
+    def __new__(cls, params, zoom, period=None):
+        return super().__new__(cls, (params, _F(zoom), period))
+
+    params = property(lambda self: self[0])
+    zoom = property(lambda self: self[1])
+    period = property(lambda self: self[2])
+
+
+def preview_spec(params, tileable=False) -> Spec:
+    """The :class:`Spec` of a node's parameter set (``tileable``: its Tileable option)."""
+    if not tileable:
+        return Spec(params, evaluator.domain_zoom(params, SAMPLE_SIZE, "uv"))
+    params2, zoom2, period, _moved = nt.tileable_params(params)   # periodic.tileable on UV
+    return Spec(params2, zoom2, period)
+
+
+def _as_spec(spec) -> Spec:
+    return spec if isinstance(spec, Spec) else preview_spec(spec)
+
+
+def numpy_preview(params, size, cancelled=None, *, zoom=None, period=None, cells=False):
+    """The numpy reference at the pixel centres of a size x size image (uv domain):
+    ``(pptbf, random)``, or ``(pptbf, random, cells)`` with ``cells`` (6, size, size).
+    ``zoom`` / ``period``: a tileable node's (default: 400 / resolution, not periodic)."""
     size = int(size)
-    u, v = equalize.sample_grid(size)
-    zoom = evaluator.domain_zoom(params, size, "uv")
-    kp = evaluator.to_kernel(params)
+    if zoom is None:
+        zoom = evaluator.domain_zoom(params, size, "uv")
+    ev = evaluators.NumpyEvaluator(params, zoom, period=period, cells=cells)
     out_v = np.empty((size, size), _F)
     out_r = np.empty((size, size), _F)
+    out_c = np.empty((N_CELLS, size, size), _F) if cells else None
     rows = max(1, evaluator.CHUNK // size)
     with np.errstate(all="ignore"):
         for j0 in range(0, size, rows):
             if cancelled is not None and cancelled():
                 raise Cancelled()
             j1 = min(size, j0 + rows)
-            out_v[j0:j1], out_r[j0:j1] = evaluator.evaluate(kp, u[j0:j1], v[j0:j1], zoom)
-    return out_v, out_r
+            got = ev.grid(size, j0, j1, 0.5)
+            out_v[j0:j1], out_r[j0:j1] = got[0], got[1]
+            if cells:
+                out_c[:, j0:j1] = got[2]
+    return (out_v, out_r, out_c) if cells else (out_v, out_r)
 
 
 _renderer = None
-render_counts = collections.Counter()   # renders per backend ("glsl", "numpy", "custom")
+render_counts = collections.Counter()   # renders per backend ("glsl", "numpy", "custom") and
+                                        # full-size renders per inner group ("full:<name>")
 
 
 def set_renderer(fn=None):
@@ -100,11 +149,11 @@ def set_renderer(fn=None):
     request_all()
 
 
-def _accepts_cancel(fn) -> bool:
+def _keywords(fn) -> set:
     try:
-        return "cancelled" in inspect.signature(fn).parameters
+        return set(inspect.signature(fn).parameters)
     except (TypeError, ValueError):
-        return False
+        return set()
 
 
 def uses_gpu() -> bool:
@@ -113,26 +162,71 @@ def uses_gpu() -> bool:
             and gpu_glsl.available())
 
 
-def glsl_job(params, size):
+class GpuJob:
+    """A banded GPU render of a preview at ``size``² pixel centres: ``step()`` renders the next
+    band of rows; ``pptbf``, ``random`` (size, size) and ``cells`` (6, size, size) float32."""
+
+    def __init__(self, spec, size, band_pixels=None):
+        spec = _as_spec(spec)
+        self.size = size = int(size)
+        bp = gpu_glsl.band_pixels_for(TICK_BUDGET_S) if band_pixels is None else int(band_pixels)
+        self._ev = gpu_glsl.BlenderGpuEvaluator(spec.params, spec.zoom, None, spec.period,
+                                                cells=True, band_pixels=bp)
+        local = gpu_glsl.LOCAL
+        self.rows = min(max(local, bp // size // local * local), -(-size // local) * local)
+        self.pptbf = np.empty((size, size), _F)
+        self.random = np.empty((size, size), _F)
+        self.cells = np.empty((N_CELLS, size, size), _F)
+        self.next_row = 0
+
+    @property
+    def done(self) -> bool:
+        return self.next_row >= self.size
+
+    def step(self) -> bool:
+        if self.done:
+            return True
+        y0 = self.next_row
+        y1 = min(self.size, y0 + self.rows)
+        self.pptbf[y0:y1], self.random[y0:y1], self.cells[:, y0:y1] = \
+            self._ev.grid(self.size, y0, y1, 0.5)
+        self.next_row = y1
+        return self.done
+
+    def run(self):
+        while not self.step():
+            pass
+        return self.pptbf, self.random, self.cells
+
+
+def glsl_job(spec, size):
     """A banded GPU render of the preview at ``size``² pixel centres (uv domain)."""
-    return gpu_glsl.Job(params, size, "uv", offset=0.5,
-                        band_pixels=gpu_glsl.band_pixels_for(TICK_BUDGET_S))
+    return GpuJob(spec, size)
 
 
-def render_preview(params, size, cancelled=None, gpu=False):
-    """(pptbf, random) of ``params`` at ``size``² pixel centres: GLSL in the GPU module when
-    ``gpu`` (main thread), else the current CPU renderer."""
+def render_preview(spec, size, cancelled=None, gpu=False):
+    """(pptbf, random, cells) of ``spec`` (a :class:`Spec`, or a parameter set: not tileable)
+    at ``size``² pixel centres: GLSL in the GPU module when ``gpu`` (main thread), else the
+    current CPU renderer."""
+    spec = _as_spec(spec)
     if gpu:
         render_counts["glsl"] += 1
-        return glsl_job(params, size).run()
-    fn = _renderer or numpy_preview
-    render_counts["numpy" if fn is numpy_preview else "custom"] += 1
-    if cancelled is not None and _accepts_cancel(fn):
-        res = fn(params, size, cancelled=cancelled)
-    else:
-        res = fn(params, size)
-    pptbf, random = (np.asarray(a, dtype=_F).reshape(size, size) for a in res)
-    return pptbf, random
+        return glsl_job(spec, size).run()
+    size = int(size)
+    fn = _renderer
+    if fn is None:
+        render_counts["numpy"] += 1
+        return numpy_preview(spec.params, size, cancelled, zoom=spec.zoom, period=spec.period,
+                             cells=True)
+    render_counts["custom"] += 1
+    names = _keywords(fn)
+    kw = {k: v for k, v in (("cancelled", cancelled), ("zoom", spec.zoom),
+                            ("period", spec.period)) if k in names and v is not None}
+    res = fn(spec.params, size, **kw)
+    pptbf, random = (np.asarray(a, dtype=_F).reshape(size, size) for a in res[:2])
+    cells = (np.asarray(res[2], dtype=_F).reshape(N_CELLS, size, size) if len(res) > 2
+             else np.zeros((N_CELLS, size, size), _F))
+    return pptbf, random, cells
 
 
 # --- node parameters ------------------------------------------------------------------------
@@ -165,6 +259,16 @@ def params_signature(params) -> str:
     """The 28 file parameters as a string (what the preview depends on)."""
     return " ".join(str(params[n]) if isinstance(params[n], int) else schema.format_float32(params[n])
                     for n in schema.FILE_NAMES)
+
+
+def is_tileable(node) -> bool:
+    return bool(getattr(node, "tileable", False))
+
+
+def node_signature(node, params=None) -> str:
+    """What the node's preview and curve depend on: its parameters and the Tileable option."""
+    sig = params_signature(node_params(node) if params is None else params)
+    return sig + " tileable" if is_tileable(node) else sig
 
 
 def curve_signature(sig: str, coverage: float) -> str:
@@ -200,32 +304,47 @@ def iter_nodes():
 # --- images ---------------------------------------------------------------------------------
 
 def new_image(size=SAMPLE_SIZE):
-    img = bpy.data.images.new(".PPTBF Preview", size, size, alpha=True, float_buffer=True)
-    img[nt.TAG] = "preview"
-    img.colorspace_settings.name = 'Non-Color'
-    img.alpha_mode = 'CHANNEL_PACKED'
-    if hasattr(img, "use_half_precision"):
-        img.use_half_precision = False   # full float on the GPU: the curve needs the raw value
-    return img
+    return nt.new_fallback_image(".PPTBF Preview", size, "preview")
 
 
-def write_image(node, pptbf, random):
-    """Fill the node's preview image (R = raw, G = random, A = 1) and pack it."""
-    tree = node.node_tree
-    size = int(pptbf.shape[0])
-    img = nt.inner_image(tree)
-    if img is None or img.library is not None:
-        img = new_image(size)
-        nt.set_inner_image(tree, img)
+def new_cells_image(size=SAMPLE_SIZE):
+    return nt.new_fallback_image(".PPTBF Cells", size, "cells")
+
+
+def _fill(img, size, channels):
+    """Write four (size, size) channels as the RGBA of ``img`` (resized) and pack it."""
     if tuple(img.size) != (size, size):
         img.scale(size, size)
-    buf = np.zeros((size, size, 4), _F)
-    buf[..., 0] = np.nan_to_num(pptbf, nan=0.0, posinf=0.0, neginf=0.0)
-    buf[..., 1] = np.nan_to_num(random, nan=0.0, posinf=0.0, neginf=0.0)
-    buf[..., 3] = 1.0
+    buf = np.empty((size, size, 4), _F)
+    for c, a in enumerate(channels):
+        buf[..., c] = np.nan_to_num(a, nan=0.0, posinf=0.0, neginf=0.0)
     img.pixels.foreach_set(buf.ravel())
     img.update()
     img.pack()
+    return img
+
+
+def _own_image(tree, get, put, make, size):
+    img = get(tree)
+    if img is None or img.library is not None:
+        img = make(size)
+        put(tree, img)
+    return img
+
+
+def write_image(node, pptbf, random, cells=None):
+    """Fill the node's two images (see the module docstring; ``cells`` None: zeros) and pack
+    them."""
+    tree = node.node_tree
+    size = int(pptbf.shape[0])
+    if cells is None:
+        cells = np.zeros((N_CELLS, size, size), _F)
+    img = _own_image(tree, nt.inner_image, nt.set_inner_image, new_image, size)
+    _fill(img, size, (pptbf, cells[_C["cell_uv_x"]], cells[_C["cell_uv_y"]],
+                      cells[_C["edge_distance"]]))
+    cimg = _own_image(tree, nt.inner_cells_image, nt.set_inner_cells_image, new_cells_image, size)
+    _fill(cimg, size, (random, cells[_C["cell_id"]], cells[_C["cell_position_x"]],
+                       cells[_C["cell_position_y"]]))
     return img
 
 
@@ -240,15 +359,15 @@ def _apply_curve(node, sample, coverage, csig):
 class _Worker:
     def __init__(self):
         self._cv = threading.Condition()
-        self._requests = collections.OrderedDict()   # key -> (sig, params, need_sample, full)
+        self._requests = collections.OrderedDict()   # key -> (sig, spec, need_sample, full)
         self._results = collections.deque()
         self._active = None
         self._stop = False
         self._thread = None
 
-    def submit(self, key, sig, params, need_sample, full):
+    def submit(self, key, sig, spec, need_sample, full):
         with self._cv:
-            self._requests[key] = (sig, params, need_sample, full)
+            self._requests[key] = (sig, spec, need_sample, full)
             self._requests.move_to_end(key)
             if self._thread is None or not self._thread.is_alive():
                 self._stop = False
@@ -271,15 +390,15 @@ class _Worker:
                     self._cv.wait()
                 if self._stop:
                     return
-                key, (sig, params, need_sample, full) = self._requests.popitem(last=False)
+                key, (sig, spec, need_sample, full) = self._requests.popitem(last=False)
                 self._active = key
             cancelled = lambda: not self._wanted(key, sig)  # noqa: E731
             try:
                 if need_sample:
-                    sample = render_preview(params, SAMPLE_SIZE, cancelled)
+                    sample = render_preview(spec, SAMPLE_SIZE, cancelled)
                     self._results.append(("sample", key, sig, sample))
                 if full and not cancelled():
-                    image = render_preview(params, full, cancelled)
+                    image = render_preview(spec, full, cancelled)
                     self._results.append(("full", key, sig, image))
                 self._results.append(("done", key, sig, None))
             except Cancelled:
@@ -328,10 +447,10 @@ class _Worker:
 
 
 _worker = _Worker()
-_samples = collections.OrderedDict()   # params signature -> (pptbf, random) SAMPLE_SIZE²
+_samples = collections.OrderedDict()   # node signature -> (pptbf, random, cells) SAMPLE_SIZE²
 _SAMPLES_MAX = 32
 _submitted = {}                        # inner group name -> params signature in flight
-_gpu_jobs = collections.OrderedDict()  # inner group name -> ((sig, size), gpu_glsl.Job)
+_gpu_jobs = collections.OrderedDict()  # inner group name -> ((sig, size), GpuJob)
 _dirty = False
 _dirty_time = 0.0
 _simulated_ui = False
@@ -356,10 +475,10 @@ def pending() -> bool:
 def _finish_gpu_job(key, sig_size, job):
     sig, size = sig_size
     for node in _owners().get(key, ()):
-        if not _editable(node) or params_signature(node_params(node)) != sig:
+        if not _editable(node) or node_signature(node) != sig:
             continue
         try:
-            write_image(node, job.pptbf, job.random)
+            write_image(node, job.pptbf, job.random, job.cells)
             node.preview_signature = f"{sig}|{size}"
         except Exception:
             traceback.print_exc()
@@ -408,12 +527,13 @@ def _editable(node):
         and node.id_data.library is None
 
 
-def request(node, *, sync=False, full=None):
+def request(node, *, sync=False, full=None, size=None):
     """Bring the curve and preview of ``node`` up to date.
 
     ``sync``: compute what is missing now (the sample, and the full preview when ``full``);
     otherwise missing renders go to the worker thread. ``full``: whether the
     full-resolution preview is wanted (default: yes in the UI, no in background mode).
+    ``size``: its resolution (default: the preference, Auto from the context's scene).
     """
     if not _editable(node):
         return
@@ -421,14 +541,18 @@ def request(node, *, sync=False, full=None):
         full = ui_mode()
     tree = node.node_tree
     params = node_params(node)
-    sig = params_signature(params)
+    tileable = is_tileable(node)
+    nt.apply_tileable(tree, params, tileable)   # the OSL side of Tileable follows the sockets
+    sig = node_signature(node, params)
     csig = curve_signature(sig, params["threshold"])
-    size = preferences.preview_resolution()
+    size = preferences.preview_resolution() if size is None else int(size)
+    spec = None
     sample = _samples.get(sig)
     gpu = uses_gpu()
     if sample is None and (sync or gpu):
         # on the GPU the 128² sample takes milliseconds (once the shader is compiled)
-        sample = render_preview(params, SAMPLE_SIZE, gpu=gpu)
+        spec = preview_spec(params, tileable)
+        sample = render_preview(spec, SAMPLE_SIZE, gpu=gpu)
         _cache_sample(sig, sample)
     if sample is not None:
         if node.curve_signature != csig:
@@ -438,9 +562,12 @@ def request(node, *, sync=False, full=None):
             node.preview_signature = f"{sig}|{SAMPLE_SIZE}"
     need_full = full and size != SAMPLE_SIZE and node.preview_signature != f"{sig}|{size}"
     key = tree.name
+    if need_full and spec is None:
+        spec = preview_spec(params, tileable)
     if sync and need_full:
         _gpu_jobs.pop(key, None)
-        image = render_preview(params, size, gpu=gpu)
+        render_counts[f"full:{key}"] += 1
+        image = render_preview(spec, size, gpu=gpu)
         write_image(node, *image)
         node.preview_signature = f"{sig}|{size}"
         need_full = False
@@ -448,7 +575,8 @@ def request(node, *, sync=False, full=None):
         job = _gpu_jobs.get(key)
         if job is None or job[0] != (sig, size):
             render_counts["glsl"] += 1
-            _gpu_jobs[key] = ((sig, size), glsl_job(params, size))
+            render_counts[f"full:{key}"] += 1
+            _gpu_jobs[key] = ((sig, size), glsl_job(spec, size))
             _gpu_jobs.move_to_end(key)
         _ensure_timer(0.0)
         need_full = False
@@ -457,7 +585,10 @@ def request(node, *, sync=False, full=None):
     if sample is None or need_full:
         if _submitted.get(key) != sig:
             _submitted[key] = sig
-            _worker.submit(key, sig, params, sample is None, size if need_full else 0)
+            if need_full:
+                render_counts[f"full:{key}"] += 1
+            _worker.submit(key, sig, spec or preview_spec(params, tileable), sample is None,
+                           size if need_full else 0)
             _ensure_timer(0.05)
 
 
@@ -482,12 +613,14 @@ def make_single_user(node):
     copy = tree.copy()
     img = nt.inner_image(tree)
     if img is not None:
-        img2 = img.copy()
-        nt.set_inner_image(copy, img2)
+        nt.set_inner_image(copy, img.copy())
+    cimg = nt.inner_cells_image(tree)
+    if cimg is not None:
+        nt.set_inner_cells_image(copy, cimg.copy())
     node.node_tree = copy
 
 
-def scan(sync=None, full=None):
+def scan(sync=None, full=None, size=None):
     """Check every node; request what is stale."""
     if sync is None:
         sync = not ui_mode()
@@ -497,7 +630,7 @@ def scan(sync=None, full=None):
     for nodes in owners.values():
         for node in nodes:
             try:
-                request(node, sync=sync, full=full)
+                request(node, sync=sync, full=full, size=size)
             except Exception:
                 traceback.print_exc()
 
@@ -520,7 +653,7 @@ def apply_results():
             if not _editable(node):
                 continue
             params = node_params(node)
-            if params_signature(params) != sig:
+            if node_signature(node, params) != sig:
                 continue
             try:
                 if kind == "sample":
@@ -539,17 +672,55 @@ def apply_results():
     mark_dirty()
 
 
-def flush(timeout=None, full=True):
-    """Compute and apply everything pending now (scripts, background renders, tests)."""
+def _settle(timeout=None):
+    """Finish the worker's and the GPU's pending renders and apply them."""
     _worker.wait_idle(timeout)
     apply_results()
     if gpu_glsl.available():
         pump_gpu(None)
     else:
         _gpu_jobs.clear()
-    scan(sync=True, full=full)
+
+
+def flush(timeout=None, full=True, size=None):
+    """Compute and apply everything pending now (scripts, background renders, tests)."""
+    _settle(timeout)
+    scan(sync=True, full=full, size=size)
     global _dirty
     _dirty = False
+
+
+def linked_warning(path, node):
+    """The render-log line for a node whose linked parameters the fallback cannot follow
+    (None when no parameter socket is linked)."""
+    labels = nt.linked_params(node)
+    if not labels:
+        return None
+    return (f"PPTBF: {path}: linked {', '.join(labels)} -- evaluated only by Cycles with OSL; "
+            f"this render uses their unlinked values")
+
+
+def prepare_render(scene):
+    """Before a render of ``scene``: the curves of the nodes it uses, and where the engine
+    shows the previews, their full-resolution previews (at the scene's size) and a log
+    line for each one with linked parameters. Nodes the scene does not use are left alone."""
+    _settle()
+    _owners()               # nodes sharing an inner group get their own first
+    shows = engine_shows_preview(scene)
+    size = preferences.preview_resolution(scene)
+    for path, node in scene_nodes.used_nodes(scene, NODE_IDNAME):
+        try:
+            request(node, sync=True, full=shows, size=size)
+            line = linked_warning(path, node) if shows else None
+            if line:
+                print(line)
+        except Exception:
+            traceback.print_exc()
+
+
+def prepare_save():
+    """Before a save: every node's full-resolution previews (never the 128² sample)."""
+    flush(full=True)
 
 
 def sync_all(full=True):
@@ -641,9 +812,16 @@ def _on_undo(*_args):
     mark_dirty()
 
 
-def _engine_shows_preview(scene) -> bool:
-    engine = scene.render.engine
-    return not (engine == "CYCLES" and getattr(scene.cycles, "shading_system", False))
+def engine_shows_preview(scene) -> bool:
+    """Whether a render of ``scene`` shows the preview images: anything but Cycles with OSL
+    on a device that runs it (the CPU; OptiX among the GPUs)."""
+    if scene.render.engine != "CYCLES" or not getattr(scene.cycles, "shading_system", False):
+        return True
+    if getattr(scene.cycles, "device", "CPU") != "GPU":
+        return False
+    cycles = bpy.context.preferences.addons.get("cycles")
+    kind = getattr(getattr(cycles, "preferences", None), "compute_device_type", "NONE")
+    return kind not in ("OPTIX", "NONE")
 
 
 @persistent
@@ -654,7 +832,17 @@ def _on_render_pre(scene, *_args):
     if getattr(scene, "name", "") == gpu_glsl.INIT_SCENE:
         return      # gpu_glsl.ensure_context's empty render shows no node
     try:
-        flush(full=_engine_shows_preview(scene))
+        prepare_render(scene)
+    except Exception:
+        traceback.print_exc()
+
+
+@persistent
+def _on_save_pre(*_args):
+    if threading.current_thread() is not threading.main_thread():
+        return
+    try:
+        prepare_save()
     except Exception:
         traceback.print_exc()
 
@@ -665,7 +853,8 @@ def _on_bake_pre(*_args):
         return
     try:
         scene = bpy.context.scene
-        flush(full=bpy.app.background and _engine_shows_preview(scene))
+        flush(full=bpy.app.background and engine_shows_preview(scene),
+              size=preferences.preview_resolution(scene))
     except Exception:
         traceback.print_exc()
 
@@ -677,6 +866,7 @@ _HANDLERS = (
     ("redo_post", _on_undo),
     ("render_pre", _on_render_pre),
     ("object_bake_pre", _on_bake_pre),
+    ("save_pre", _on_save_pre),
 )
 
 

@@ -1,0 +1,259 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The node looks the same in every engine (issue 11's "done when"), in one fresh bpy process.
+
+One scene, rendered three times: Cycles with OSL (CPU: the exact PPTBF, the reference),
+Cycles without OSL (SVM) and EEVEE (both show the fallback images). A 4 x 3 grid of planes
+(128 x 128 pixels each, orthographic camera, 1 sample, a 0.01 px pixel filter, Raw view,
+float EXR) whose Emission is (PPTBF, Random, 0) of the plane's PPTBF node: columns = presets
+bricks, cells, hexagons, pebbles; rows = UV x1 (Vector unlinked), UV x4 through a Mapping
+node with the node's Tileable option, and a close-up (the x1 node seen through a plane whose
+UVs cover 1/10 of the square, off the texel grid). Preview resolution: the preference's Auto
+(1024 for this render), rendered in render_pre of the first fallback render (GPU path).
+
+Asserted (fractions of a plane's pixels):
+* the OSL reference itself tiles in the x4 row (Tileable is periodic);
+* no seam: Cycles without OSL = OSL on the pixels beside the x4 row's tile edges as
+  everywhere else; EEVEE = the mipmap level of the periodic preview it looks up (below);
+* Random within 1e-3 of OSL (EEVEE's render buffer is half float; two cells' values differ
+  far more) on >= RANDOM_MIN of the pixels in every row and engine (the Cells image, Closest:
+  only texels straddling a cell border disagree);
+* PPTBF within TOL_PPTBF x max of OSL on >= PPTBF_MIN where the fallback is a point lookup:
+  Cycles without OSL in every row (x4: also at the tile edges), EEVEE in the close-up.
+  EEVEE filters a *minified* image with mipmaps (its x1 / x4 rows: 8x / 32x), averaging
+  what OSL point-samples: there it is compared with the preview's mipmap level (>= MIP_MIN)
+  and its agreement with OSL is printed, not asserted.
+The agreement table (engine x scene x preset) is printed for the closing note.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from conftest import result_json, run_python
+
+pytestmark = [pytest.mark.blender]
+
+TESTS_DIR = Path(__file__).resolve().parent
+PRESETS = ("bricks", "cells", "hexagons", "pebbles")
+ROWS = ("uv1", "uv4_tileable", "closeup")
+N = 128                  # pixels per plane side
+TILE = N // 4            # one UV tile of the x4 row
+TOL_PPTBF = 0.02         # of the plane's OSL maximum
+RANDOM_TOL = 1e-3
+RANDOM_MIN = 0.99        # measured 0.9915 .. 1.0 (Cells image, Closest)
+MIP_MIN = 0.99           # measured 1.0 (EEVEE shows exactly the mipmap of the preview)
+# Pebbles' PPTBF jumps at every cell border (no window smoothness: each cell its own
+# kernels); a Linear lookup blends the two sides within half a texel of it: ~2.5 % of the
+# pixels at 1024² (measured 0.974 .. 0.981); the others are continuous there (0.9998 .. 1.0).
+PPTBF_MIN = dict(bricks=0.99, cells=0.99, hexagons=0.99, pebbles=0.97)
+
+
+def _code(repo_root, renders):
+    return f"""
+import json, sys, time
+sys.path.insert(0, {str(TESTS_DIR)!r})
+import numpy as np
+import bpy
+bpy.ops.wm.read_factory_settings(use_empty=True)
+import node_helpers as H
+H.enable({str(repo_root)!r})
+prefs = bpy.context.preferences.addons[H.MODULE].preferences
+prefs.preview_resolution = "AUTO"
+bpy.context.preferences.system.anisotropic_filter = "FILTER_0"
+gg = H.sub("addon.blender.gpu_glsl"); pv = H.sub("addon.blender.preview")
+pio = H.sub("addon.core.params_io")
+gg.ensure_context()            # GPU previews (a 4x4 Workbench render)
+PRESETS, ROWS, N = {PRESETS!r}, {ROWS!r}, {N}
+scene = bpy.context.scene
+timing = {{}}
+
+def material(preset, row):
+    mat = bpy.data.materials.new(f"{{preset}} {{row}}")
+    if mat.node_tree is None:
+        mat.use_nodes = True
+    tree = mat.node_tree
+    for n in list(tree.nodes):
+        tree.nodes.remove(n)
+    out = tree.nodes.new("ShaderNodeOutputMaterial")
+    emit = tree.nodes.new("ShaderNodeEmission")
+    comb = tree.nodes.new("ShaderNodeCombineXYZ")
+    node = tree.nodes.new(H.NODE)
+    H.set_params(node, pio.read_preset({str(repo_root / "presets")!r} + f"/{{preset}}.json"))
+    if row == "uv4_tileable":
+        tc = tree.nodes.new("ShaderNodeTexCoord")
+        mp = tree.nodes.new("ShaderNodeMapping")
+        mp.inputs["Scale"].default_value = (4.0, 4.0, 1.0)
+        node.tileable = True
+        tree.links.new(tc.outputs["UV"], mp.inputs["Vector"])
+        tree.links.new(mp.outputs["Vector"], node.inputs["Vector"])
+    tree.links.new(node.outputs["PPTBF"], comb.inputs[0])
+    tree.links.new(node.outputs["Random"], comb.inputs[1])
+    tree.links.new(comb.outputs[0], emit.inputs["Color"])
+    tree.links.new(emit.outputs[0], out.inputs["Surface"])
+    return mat
+
+for c, preset in enumerate(PRESETS):
+    mats = dict(uv1=material(preset, "uv1"), uv4_tileable=material(preset, "uv4_tileable"))
+    mats["closeup"] = mats["uv1"]       # the same node, seen through a plane with close-up UVs
+    for r, row in enumerate(ROWS):
+        me = H.plane(f"{{preset}} {{row}}")
+        for v in me.vertices:      # the plane of column c, row r (2 x 2 units each)
+            v.co.x += 2 * c - 3
+            v.co.y += 2 * r - 2
+        if row == "closeup":       # 1/10 of the UV square, off the texel grid
+            for loop in me.uv_layers[0].data:
+                loop.uv = (0.4137 + 0.1 * loop.uv[0], 0.3719 + 0.1 * loop.uv[1])
+        me.materials.append(mats[row])
+        scene.collection.objects.link(bpy.data.objects.new(me.name, me))
+cam = bpy.data.cameras.new("cam")
+cam.type = "ORTHO"
+cam.ortho_scale = 8.0
+co = bpy.data.objects.new("cam", cam)
+co.location = (0, 0, 5)
+scene.collection.objects.link(co)
+scene.camera = co
+rs = scene.render
+rs.resolution_x, rs.resolution_y, rs.resolution_percentage = 4 * N, 3 * N, 100
+scene.view_settings.view_transform = "Raw"
+scene.view_settings.look = "None"
+if scene.world is not None:
+    scene.world = None                      # black background, no light: emission only
+
+def render(engine, osl=False):
+    if engine == "CYCLES":
+        rs.engine = "CYCLES"
+        cy = scene.cycles
+        cy.device = "CPU"
+        cy.shading_system = osl
+        cy.samples = 1
+        cy.use_adaptive_sampling = False
+        cy.use_denoising = False
+        cy.filter_width = 0.01
+        cy.seed = 0
+    else:
+        engines = [e.identifier for e in rs.bl_rna.properties["engine"].enum_items]
+        rs.engine = "BLENDER_EEVEE" if "BLENDER_EEVEE" in engines else "BLENDER_EEVEE_NEXT"
+        rs.filter_size = 0.0
+        scene.eevee.taa_render_samples = 1
+    t0 = time.perf_counter()
+    bpy.ops.render.render(write_still=False)
+    timing[engine + ("_osl" if osl else "")] = round(time.perf_counter() - t0, 2)
+    return H.render_result_pixels(scene)
+
+svm = render("CYCLES", osl=False)      # render_pre renders the previews (GPU, Auto size)
+sizes = sorted({{pv._preview_size_of(n) for n in H.pptbf_nodes()}})
+eevee = render("EEVEE")
+osl = render("CYCLES", osl=True)
+# what EEVEE shows of a minified image: its mipmap level (2 x 2 box pyramid) of the plane's
+# pixel footprint, 8 x 8 texels at x1 (1024 / 128), 32 x 32 in the x4 row (1024 / 32)
+mips = {{}}
+for preset in PRESETS:
+    for row, k in (("uv1", 8), ("uv4_tileable", 32)):
+        node = next(n for n in bpy.data.materials[f"{{preset}} {{row}}"].node_tree.nodes
+                    if n.bl_idname == H.NODE)
+        px = H.image_pixels(node.node_tree.nodes["Preview"].image)[..., 0]
+        m = px.shape[0] // k
+        mips[f"mip {{preset}} {{row}}"] = px.reshape(m, k, m, k).mean(axis=(1, 3))
+np.savez({str(renders)!r}, svm=svm, eevee=eevee, osl=osl, **mips)
+print("RESULT " + json.dumps(dict(timing=timing, preview_sizes=sizes,
+                                  counts=dict(pv.render_counts))))
+"""
+
+
+def _planes(img):
+    """{(preset, row): (N, N, 4) block} of a render of the grid (row 0 of an image = bottom)."""
+    return {(p, r): img[ri * N:(ri + 1) * N, ci * N:(ci + 1) * N]
+            for ci, p in enumerate(PRESETS) for ri, r in enumerate(ROWS)}
+
+
+def _edge_mask():
+    """Pixels next to a tile edge of the x4 row (either side of u or v = k/4)."""
+    import numpy as np
+    near = [TILE * k + d for k in range(1, 4) for d in (-1, 0)]
+    m = np.zeros((N, N), bool)
+    m[:, near] = True
+    m[near, :] = True
+    return m
+
+
+def _stats(f, o, edges):
+    import numpy as np
+    tol = TOL_PPTBF * max(float(np.max(o[..., 0])), 1e-30)
+    ok = np.abs(f[..., 0] - o[..., 0]) <= tol
+    rnd = np.abs(f[..., 1] - o[..., 1]) <= RANDOM_TOL
+    return dict(pptbf=float(np.mean(ok)), random=float(np.mean(rnd)),
+                pptbf_edges=float(np.mean(ok[edges])), nan=int(np.isnan(f).sum()))
+
+
+def _mip_agreement(f, mip, reps):
+    """Fraction of an EEVEE plane within TOL_PPTBF x max of the preview's mipmap level
+    (``mip`` tiled ``reps`` x ``reps``): EEVEE shows exactly the (periodic) preview."""
+    import numpy as np
+    want = np.tile(mip, (reps, reps))
+    tol = TOL_PPTBF * max(float(np.max(want)), 1e-30)
+    return float(np.mean(np.abs(f[..., 0] - want) <= tol))
+
+
+def _periodic(o):
+    """Fraction of x4-row OSL pixels equal (within the PPTBF tolerance) to the pixel one tile
+    to the right and one tile up: the reference itself tiles."""
+    import numpy as np
+    tol = TOL_PPTBF * max(float(np.max(o[..., 0])), 1e-30)
+    a = np.abs(o[:, TILE:, 0] - o[:, :-TILE, 0]) <= tol
+    b = np.abs(o[TILE:, :, 0] - o[:-TILE, :, 0]) <= tol
+    return float(min(np.mean(a), np.mean(b)))
+
+
+def _table(table):
+    print(f"\nagreement with Cycles+OSL (PPTBF within {TOL_PPTBF:g} x the plane's max, Random "
+          f"within {RANDOM_TOL:g}; fractions of the 128 x 128 pixels; x4 row: also on the "
+          f"pixels beside a tile edge; EEVEE: also with the preview's mipmap level)")
+    print("| engine | scene | preset | PPTBF | PPTBF at tile edges | PPTBF vs mipmap | Random |")
+    print("|---|---|---|---:|---:|---:|---:|")
+    order = sorted(table, key=lambda k: (k[0], ROWS.index(k[2]), k[1]))
+    for engine, preset, row in order:
+        s = table[(engine, preset, row)]
+        x4 = row == "uv4_tileable"
+        e = f"{s['pptbf_edges']:.4f}" if x4 else ""
+        sr = f"{s['mip']:.4f}" if "mip" in s else ""
+        print(f"| {engine} | {row} | {preset} | {s['pptbf']:.4f} | {e} | {sr} | {s['random']:.4f} |")
+
+
+def test_fallback_matches_osl(repo_root, tmp_path):
+    import numpy as np
+    proc = run_python(_code(repo_root, tmp_path / "renders.npz"), cwd=tmp_path,
+                      isolate_blender=tmp_path / "blender_user", timeout=1200)
+    r = result_json(proc)
+    data = np.load(tmp_path / "renders.npz")
+    osl = _planes(data["osl"])
+    edges = _edge_mask()
+    table = {}
+    for engine in ("svm", "eevee"):
+        fb = _planes(data[engine])
+        for key in osl:
+            table[(engine,) + key] = _stats(fb[key], osl[key], edges)
+        if engine == "eevee":
+            for p in PRESETS:
+                for row, reps in (("uv1", 1), ("uv4_tileable", 4)):
+                    table[(engine, p, row)]["mip"] = _mip_agreement(
+                        fb[(p, row)], data[f"mip {p} {row}"], reps)
+    periodic = {p: _periodic(osl[(p, "uv4_tileable")]) for p in PRESETS}
+    print(json.dumps(dict(r, periodic=periodic), indent=1))
+    _table(table)
+    assert r["preview_sizes"] == [1024], r       # Auto for a 512 x 384 render
+    for p in PRESETS:
+        assert periodic[p] >= 0.999, (p, periodic)   # the OSL reference repeats tile to tile
+    for (engine, preset, row), s in table.items():
+        where = (engine, preset, row, s)
+        assert s["nan"] == 0, where
+        assert s["random"] >= RANDOM_MIN, where
+        if "mip" in s:         # EEVEE, minified rows: the preview's mipmap, no seam
+            assert s["mip"] >= MIP_MIN, where
+        # point lookups (Cycles: every row; EEVEE: magnified, the close-up) = OSL
+        if engine == "svm" or row == "closeup":
+            assert s["pptbf"] >= PPTBF_MIN[preset], where
+            if row == "uv4_tileable":
+                assert s["pptbf_edges"] >= PPTBF_MIN[preset], where
