@@ -12,7 +12,9 @@ PY_LTS := $(VENV_LTS)/bin/python
 STAMP_LTS := $(VENV_LTS)/.stamp
 LTS_TESTS := tests/test_node.py tests/test_osl.py tests/test_bake_operator.py tests/test_panel.py \
 	tests/test_register.py tests/test_extension_build.py tests/test_gpu_preview.py tests/test_cli_backends.py \
-	tests/test_bake_convention.py tests/test_gpu_evaluator.py tests/test_osl_evaluator.py tests/test_fit_operator.py
+	tests/test_bake_convention.py tests/test_gpu_evaluator.py tests/test_osl_evaluator.py tests/test_fit_operator.py \
+	tests/test_fallback.py tests/test_preview_travel.py \
+	tests/test_node_outputs.py tests/test_node_tileable.py tests/test_tooltips.py
 # Blender's extension tool, shipped inside the bpy wheel (resolved when a recipe runs).
 BLENDER_EXT = $(firstword $(wildcard $(VENV)/lib/python3.11/site-packages/bpy/*/scripts/addons_core/bl_pkg/cli/blender_ext.py))
 
@@ -92,6 +94,7 @@ demo: venv
 
 gallery: venv
 	$(PY) docs/gallery.py
+	$(PY) docs/cells_figure.py
 
 bench: venv
 	$(PY) -m bench
