@@ -12,17 +12,15 @@ UVs cover 1/10 of the square, off the texel grid). Preview resolution: the prefe
 
 Asserted (fractions of a plane's pixels):
 * the OSL reference itself tiles in the x4 row (Tileable is periodic);
-* no seam: Cycles without OSL = OSL on the pixels beside the x4 row's tile edges as
-  everywhere else; EEVEE = the mipmap level of the periodic preview it looks up (below);
+* no seam: the fallback = OSL on the pixels beside the x4 row's tile edges as everywhere else;
 * Random within 1e-3 of OSL (EEVEE's render buffer is half float; two cells' values differ
   far more) on >= RANDOM_MIN of the pixels in every row and engine (the Cells image, Closest:
   only texels straddling a cell border disagree);
-* PPTBF within TOL_PPTBF x max of OSL on >= PPTBF_MIN where the fallback is a point lookup:
-  Cycles without OSL in every row (x4: also at the tile edges), EEVEE in the close-up.
-  EEVEE filters a *minified* image with mipmaps (its x1 / x4 rows: 8x / 32x), averaging
-  what OSL point-samples: there it is compared with the preview's mipmap level (>= MIP_MIN)
-  and its agreement with OSL is printed, not asserted.
-The agreement table (engine x scene x preset) is printed for the closing note.
+* PPTBF within TOL_PPTBF x max of OSL on >= PPTBF_MIN in every row, in both engines: the
+  group filters the Preview image itself (four Closest lookups, Cycles' bilinear), so EEVEE
+  point-samples a minified preview (x1 / x4 rows: 8x / 32x) as Cycles does, without its
+  mipmaps.
+The agreement table (engine x scene x preset) and the render times are printed.
 """
 
 from __future__ import annotations
@@ -44,7 +42,6 @@ TILE = N // 4            # one UV tile of the x4 row
 TOL_PPTBF = 0.02         # of the plane's OSL maximum
 RANDOM_TOL = 1e-3
 RANDOM_MIN = 0.99        # measured 0.9915 .. 1.0 (Cells image, Closest)
-MIP_MIN = 0.99           # measured 1.0 (EEVEE shows exactly the mipmap of the preview)
 # Pebbles' PPTBF jumps at every cell border (no window smoothness: each cell its own
 # kernels); a Linear lookup blends the two sides within half a texel of it: ~2.5 % of the
 # pixels at 1024² (measured 0.974 .. 0.981); the others are continuous there (0.9998 .. 1.0).
@@ -146,18 +143,9 @@ def render(engine, osl=False):
 svm = render("CYCLES", osl=False)      # render_pre renders the previews (GPU, Auto size)
 sizes = sorted({{pv._preview_size_of(n) for n in H.pptbf_nodes()}})
 eevee = render("EEVEE")
+eevee_again = render("EEVEE_again")   # shaders compiled: the lookups' own cost
 osl = render("CYCLES", osl=True)
-# what EEVEE shows of a minified image: its mipmap level (2 x 2 box pyramid) of the plane's
-# pixel footprint, 8 x 8 texels at x1 (1024 / 128), 32 x 32 in the x4 row (1024 / 32)
-mips = {{}}
-for preset in PRESETS:
-    for row, k in (("uv1", 8), ("uv4_tileable", 32)):
-        node = next(n for n in bpy.data.materials[f"{{preset}} {{row}}"].node_tree.nodes
-                    if n.bl_idname == H.NODE)
-        px = H.image_pixels(node.node_tree.nodes["Preview"].image)[..., 0]
-        m = px.shape[0] // k
-        mips[f"mip {{preset}} {{row}}"] = px.reshape(m, k, m, k).mean(axis=(1, 3))
-np.savez({str(renders)!r}, svm=svm, eevee=eevee, osl=osl, **mips)
+np.savez({str(renders)!r}, svm=svm, eevee=eevee, osl=osl)
 print("RESULT " + json.dumps(dict(timing=timing, preview_sizes=sizes,
                                   counts=dict(pv.render_counts))))
 """
@@ -188,15 +176,6 @@ def _stats(f, o, edges):
                 pptbf_edges=float(np.mean(ok[edges])), nan=int(np.isnan(f).sum()))
 
 
-def _mip_agreement(f, mip, reps):
-    """Fraction of an EEVEE plane within TOL_PPTBF x max of the preview's mipmap level
-    (``mip`` tiled ``reps`` x ``reps``): EEVEE shows exactly the (periodic) preview."""
-    import numpy as np
-    want = np.tile(mip, (reps, reps))
-    tol = TOL_PPTBF * max(float(np.max(want)), 1e-30)
-    return float(np.mean(np.abs(f[..., 0] - want) <= tol))
-
-
 def _periodic(o):
     """Fraction of x4-row OSL pixels equal (within the PPTBF tolerance) to the pixel one tile
     to the right and one tile up: the reference itself tiles."""
@@ -210,16 +189,15 @@ def _periodic(o):
 def _table(table):
     print(f"\nagreement with Cycles+OSL (PPTBF within {TOL_PPTBF:g} x the plane's max, Random "
           f"within {RANDOM_TOL:g}; fractions of the 128 x 128 pixels; x4 row: also on the "
-          f"pixels beside a tile edge; EEVEE: also with the preview's mipmap level)")
-    print("| engine | scene | preset | PPTBF | PPTBF at tile edges | PPTBF vs mipmap | Random |")
-    print("|---|---|---|---:|---:|---:|---:|")
+          f"pixels beside a tile edge)")
+    print("| engine | scene | preset | PPTBF | PPTBF at tile edges | Random |")
+    print("|---|---|---|---:|---:|---:|")
     order = sorted(table, key=lambda k: (k[0], ROWS.index(k[2]), k[1]))
     for engine, preset, row in order:
         s = table[(engine, preset, row)]
         x4 = row == "uv4_tileable"
         e = f"{s['pptbf_edges']:.4f}" if x4 else ""
-        sr = f"{s['mip']:.4f}" if "mip" in s else ""
-        print(f"| {engine} | {row} | {preset} | {s['pptbf']:.4f} | {e} | {sr} | {s['random']:.4f} |")
+        print(f"| {engine} | {row} | {preset} | {s['pptbf']:.4f} | {e} | {s['random']:.4f} |")
 
 
 def test_fallback_matches_osl(repo_root, tmp_path):
@@ -235,11 +213,6 @@ def test_fallback_matches_osl(repo_root, tmp_path):
         fb = _planes(data[engine])
         for key in osl:
             table[(engine,) + key] = _stats(fb[key], osl[key], edges)
-        if engine == "eevee":
-            for p in PRESETS:
-                for row, reps in (("uv1", 1), ("uv4_tileable", 4)):
-                    table[(engine, p, row)]["mip"] = _mip_agreement(
-                        fb[(p, row)], data[f"mip {p} {row}"], reps)
     periodic = {p: _periodic(osl[(p, "uv4_tileable")]) for p in PRESETS}
     print(json.dumps(dict(r, periodic=periodic), indent=1))
     _table(table)
@@ -250,10 +223,101 @@ def test_fallback_matches_osl(repo_root, tmp_path):
         where = (engine, preset, row, s)
         assert s["nan"] == 0, where
         assert s["random"] >= RANDOM_MIN, where
-        if "mip" in s:         # EEVEE, minified rows: the preview's mipmap, no seam
-            assert s["mip"] >= MIP_MIN, where
-        # point lookups (Cycles: every row; EEVEE: magnified, the close-up) = OSL
-        if engine == "svm" or row == "closeup":
-            assert s["pptbf"] >= PPTBF_MIN[preset], where
-            if row == "uv4_tileable":
-                assert s["pptbf_edges"] >= PPTBF_MIN[preset], where
+        assert s["pptbf"] >= PPTBF_MIN[preset], where
+        if row == "uv4_tileable":
+            assert s["pptbf_edges"] >= PPTBF_MIN[preset], where
+
+
+# --- a file of the previous commit (one Linear "Preview" lookup) gets the filter on load ----
+PREVIOUS_COMMIT = "ee58d71"     # the last commit whose group looked the Preview up Linear
+UP_N = 64                       # render size; the 256² preview is minified 4x
+# vs OSL: pptbf 0.993, edge distance 0.968 measured (not smooth at cell borders: the
+# bilinear preview blends across them within a texel); EEVEE vs Cycles SVM: the same
+# lookups, both channels (measured 1.0)
+UP_MIN = {"osl pptbf": 0.99, "osl edge_distance": 0.96, "svm pptbf": 0.999,
+          "svm edge_distance": 0.999}
+
+
+def _export(repo_root: Path, commit: str, dest: Path) -> Path:
+    """The add-on as of ``commit``, exported into ``dest`` (read-only git commands)."""
+    import subprocess
+    try:
+        archive = subprocess.run(["git", "-C", str(repo_root), "archive", commit, "__init__.py",
+                                  "blender_manifest.toml", "addon", "osl", "glsl", "presets"],
+                                 capture_output=True, timeout=120)
+    except (OSError, subprocess.TimeoutExpired) as ex:
+        pytest.skip(f"git unavailable ({ex}): cannot build the previous commit's file")
+    if archive.returncode != 0:
+        pytest.skip(f"commit {commit} not in this checkout (shallow clone?)")
+    dest.mkdir(parents=True)
+    subprocess.run(["tar", "-x", "-C", str(dest)], input=archive.stdout, check=True)
+    return dest
+
+
+def _up_code(repo, body):
+    return f"""
+import json, sys
+sys.path.insert(0, {str(TESTS_DIR)!r})
+import numpy as np
+import bpy
+bpy.ops.wm.read_factory_settings(use_empty=True)
+import node_helpers as H
+H.enable({str(repo)!r}, preview_resolution=256)
+gg = H.sub("addon.blender.gpu_glsl"); pv = H.sub("addon.blender.preview")
+gg.ensure_context()
+{body}
+"""
+
+
+def test_previous_commit_file_gets_the_filter(repo_root, tmp_path):
+    """Saved by PREVIOUS_COMMIT, opened now: the group gets the four Closest taps and the
+    size, and EEVEE and Cycles SVM show PPTBF and Edge Distance as Cycles+OSL does."""
+    import numpy as np
+    old = _export(repo_root, PREVIOUS_COMMIT, tmp_path / "previous")
+    blend, npz = tmp_path / "previous.blend", tmp_path / "up.npz"
+    run_python(_up_code(old, f"""
+scene, node = H.eevee_scene({UP_N})
+tree = bpy.data.materials["m"].node_tree
+comb = next(n for n in tree.nodes if n.bl_idname == "ShaderNodeCombineXYZ")
+tree.links.new(node.outputs["Edge Distance"], comb.inputs[2])
+H.set_params(node, H.sub("addon.core.params_io").read_preset({str(repo_root / "presets")!r} + "/bricks.json"))
+pv.flush()
+assert node.node_tree.nodes["Preview"].interpolation == "Linear"
+bpy.ops.wm.save_as_mainfile(filepath={str(blend)!r})
+"""), cwd=tmp_path, isolate_blender=tmp_path / "user_old", timeout=600)
+    proc = run_python(_up_code(repo_root, f"""
+bpy.ops.wm.open_mainfile(filepath={str(blend)!r})
+scene = bpy.context.scene
+tree = H.pptbf_nodes()[0].node_tree
+def render(engine, osl=False):
+    scene.render.engine = engine
+    if engine == "CYCLES":
+        cy = scene.cycles
+        cy.device, cy.shading_system, cy.samples = "CPU", osl, 1
+        cy.use_adaptive_sampling = cy.use_denoising = False
+        cy.filter_width = 0.01
+    bpy.ops.render.render(write_still=False)
+    return H.render_result_pixels(scene)
+eevee = render(scene.render.engine)
+svm = render("CYCLES")
+osl = render("CYCLES", osl=True)
+np.savez({str(npz)!r}, eevee=eevee, svm=svm, osl=osl)
+taps = [tree.nodes.get(n) for n in ("Preview", "Preview 10", "Preview 01", "Preview 11")]
+print("RESULT " + json.dumps(dict(
+    taps=[(t.interpolation, t.image == taps[0].image) for t in taps if t is not None],
+    size=tree.nodes["Preview Size"].outputs[0].default_value,
+    image_size=list(taps[0].image.size))))
+"""), cwd=tmp_path, isolate_blender=tmp_path / "user_new", timeout=600)
+    r = result_json(proc)
+    assert r["taps"] == [["Closest", True]] * 4, r
+    assert r["size"] == r["image_size"][0] == 256, r
+    d = np.load(npz)
+    got = {}
+    for engine, ref in (("eevee", "osl"), ("svm", "osl"), ("eevee", "svm")):
+        for c, name in ((0, "pptbf"), (2, "edge_distance")):
+            o = d[ref][..., c]
+            tol = TOL_PPTBF * max(float(np.max(o)), 1e-30)
+            got[f"{engine} vs {ref} {name}"] = float(np.mean(np.abs(d[engine][..., c] - o) <= tol))
+    print(json.dumps(got, indent=1))
+    for k, v in got.items():
+        assert v >= UP_MIN[k.split(" vs ")[1]], (k, got)

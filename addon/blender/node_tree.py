@@ -9,8 +9,9 @@
   its own output defaults are read (4.x; set to 0 after compiling), and the group
   output reads 0.
 * ``.PPTBF Texture`` — one per node (the node's ``node_tree``): the sockets generated from
-  the schema, the shared OSL group, the two fallback images ("Preview", Linear: pptbf and
-  the smooth per-pixel channels; "Cells", Closest: the per-cell channels), the fallback
+  the schema, the shared OSL group, the two fallback images ("Preview", bilinear by four
+  Closest lookups: pptbf and the smooth per-pixel channels; "Cells", Closest: the per-cell
+  channels), the fallback
   mixes, the equalisation curve (sum of clamped ramps, three per vector Map Range node)
   and the mask; Tileable (``apply_tileable``) sets the OSL group node's periodic inputs.
 """
@@ -30,7 +31,8 @@ from . import osl_bake
 
 __all__ = [
     "shader_source", "ensure_osl_group", "build_inner_group", "set_enum_inputs",
-    "set_vector_linked", "set_curve", "inner_image", "set_inner_image", "inner_cells_image",
+    "set_vector_linked", "set_curve", "inner_image", "set_inner_image", "set_preview_size",
+    "inner_cells_image",
     "set_inner_cells_image", "fallback_images", "new_fallback_image", "apply_tileable",
     "tileable_params", "moved_text", "linked_params", "linked_warning", "upgrade_osl_groups",
     "upgrade_inner_groups", "SOCKET_PARAMS", "ENUM_PARAMS", "OUTPUTS", "OSL_GROUP_NAME",
@@ -481,10 +483,8 @@ def build_inner_group(image, cells_image=None):
 
     img = _node(tree, "ShaderNodeTexImage", PREVIEW_NODE, (-500, 500), "Preview (fallback)")
     img.image = image
-    img.interpolation = 'Linear'
     img.extension = 'REPEAT'
-    sep = _node(tree, "ShaderNodeSeparateColor", "Preview Channels", (-200, 500))
-    links.new(img.outputs["Color"], sep.inputs[0])
+    _node(tree, "ShaderNodeSeparateColor", "Preview Channels", (-200, 500))
     _ensure_fallback(tree, cells_image)
     raw = nodes["Mix PPTBF"]
 
@@ -567,6 +567,7 @@ def _ensure_fallback(tree, cells_image=None) -> bool:
     psep = nodes.get("Preview Channels")
     if og is None or go is None or prev is None or psep is None:
         return False
+    vec = _vector_source(tree)
     changed = False
     cells = nodes.get(CELLS_NODE)
     if cells is None:
@@ -574,9 +575,8 @@ def _ensure_fallback(tree, cells_image=None) -> bool:
         size = prev.image.size[0] if prev.image is not None and prev.image.size[0] else 128
         cells.image = cells_image if cells_image is not None else _new_cells_image(size)
         cells.extension = 'REPEAT'
-        vec = prev.inputs["Vector"].links
-        if vec:
-            links.new(vec[0].from_socket, cells.inputs["Vector"])
+        if vec is not None:
+            links.new(vec, cells.inputs["Vector"])
         changed = True
     if cells.interpolation != 'Closest':
         cells.interpolation = 'Closest'
@@ -585,6 +585,9 @@ def _ensure_fallback(tree, cells_image=None) -> bool:
         csep = _node(tree, "ShaderNodeSeparateColor", "Cells Channels", (-200, 850))
         changed = True
     changed |= _relink(links, cells.outputs["Color"], csep.inputs[0])
+    color, alpha, bil_changed = _ensure_bilinear(tree, vec)
+    changed |= bil_changed
+    changed |= _relink(links, color, psep.inputs[0])
     vec2 = {}
     for name, x, y, loc in (("Cell Position", csep.outputs[2], cells.outputs["Alpha"], 950),
                             ("Cell UV", psep.outputs[1], psep.outputs[2], 650)):
@@ -599,7 +602,7 @@ def _ensure_fallback(tree, cells_image=None) -> bool:
         vec2[name] = comb.outputs[0]
     fallback = {"PPTBF": psep.outputs[0], "Random": csep.outputs[0], "Cell ID": csep.outputs[1],
                 "Cell Position": vec2["Cell Position"], "Cell UV": vec2["Cell UV"],
-                "Edge Distance": prev.outputs["Alpha"]}
+                "Edge Distance": alpha}
     for k, (name, stype, _desc) in enumerate(o for o in OUTPUTS if o[0] in _OSL_OF):
         kind = 'VECTOR' if stype == "NodeSocketVector" else 'FLOAT'
         suffix = "Vector" if kind == 'VECTOR' else "Float"
@@ -616,6 +619,151 @@ def _ensure_fallback(tree, cells_image=None) -> bool:
         if dst is not None:
             changed |= _relink(links, _sock(m.outputs, "Result_" + suffix), dst)
     return changed
+
+
+# The Preview image is filtered here, not by the engine: four Closest lookups at the texel
+# centres around the point, weighted by its fractions -- exactly Cycles' bilinear. EEVEE
+# samples a Linear image through mipmaps (a minified preview is averaged, where Cycles
+# point-samples); its Closest lookups have none, so every non-OSL engine shows the same.
+#   t = Vector * S - 0.5, f = t - floor(t); tap (dx, dy) at (floor(t) + (dx, dy) + 0.5) / S
+#   Color = mix(mix(c00, c10, f.x), mix(c01, c11, f.x), f.y); the same for Alpha
+# S ("Preview Size") is the image's size, set with the image (``set_preview_size``).
+PREVIEW_SIZE_NODE, TEXEL_NODE = "Preview Size", "Preview Texel"
+_TAPS = ((0, 0), (1, 0), (0, 1), (1, 1))
+
+
+def _tap_name(dx, dy):
+    return PREVIEW_NODE if (dx, dy) == (0, 0) else f"{PREVIEW_NODE} {dx}{dy}"
+
+
+def _vector_source(tree):
+    """The socket feeding the pattern its Vector (the UV or the group's Vector), or None."""
+    for dst in _vector_inputs(tree):
+        if dst.links:
+            return dst.links[0].from_socket
+    return None
+
+
+def _get_or_new(tree, idname, name, location, setup=None):
+    """(node named ``name``, whether it was created); ``setup`` configures a new one."""
+    n = tree.nodes.get(name)
+    if n is not None:
+        return n, False
+    n = _node(tree, idname, name, location)
+    n.hide = True
+    if setup is not None:
+        setup(n)
+    return n, True
+
+
+def _vmath(op, b=None, c=None):
+    def setup(n):
+        n.operation = op
+        for i, v in ((1, b), (2, c)):
+            if v is not None:
+                n.inputs[i].default_value = v
+    return setup
+
+
+def _lerp(kind):
+    def setup(n):
+        n.data_type = kind
+        if kind == 'VECTOR':
+            n.factor_mode = 'UNIFORM'
+        n.clamp_factor = False
+    return setup
+
+
+class _Wiring:
+    """Get-or-create nodes near the Preview node and relink sockets, noting any change."""
+
+    def __init__(self, tree):
+        self.tree, self.changed = tree, False
+        self.x0, self.y0 = tree.nodes[PREVIEW_NODE].location
+
+    def get(self, idname, name, dx, dy, setup=None):
+        n, new = _get_or_new(self.tree, idname, name, (self.x0 + dx, self.y0 + dy), setup)
+        self.changed |= new
+        return n
+
+    def link(self, src, dst):
+        self.changed |= _relink(self.tree.links, src, dst)
+
+
+def _ensure_bilinear(tree, vec):
+    """Create / wire the manual bilinear filter of the Preview image (above); ``vec`` the
+    Vector source (None: left to ``set_vector_linked``). (Color, Alpha, changed)."""
+    w = _Wiring(tree)
+    prev = tree.nodes[PREVIEW_NODE]
+    size = w.get("ShaderNodeValue", PREVIEW_SIZE_NODE, -800, 150)
+    if prev.image is not None:      # groups of older versions: their image's size
+        set_preview_size(tree, prev.image.size[0])
+    texel = w.get("ShaderNodeVectorMath", TEXEL_NODE, -600, 150,
+                  _vmath('MULTIPLY_ADD', None, (-0.5, -0.5, -0.5)))
+    if vec is not None and not texel.inputs[0].links:
+        w.link(vec, texel.inputs[0])
+    w.link(size.outputs[0], texel.inputs[1])
+    flo = w.get("ShaderNodeVectorMath", "Preview Floor", -600, 110, _vmath('FLOOR'))
+    w.link(texel.outputs[0], flo.inputs[0])
+    frac = w.get("ShaderNodeVectorMath", "Preview Fraction", -600, 70, _vmath('SUBTRACT'))
+    w.link(texel.outputs[0], frac.inputs[0])
+    w.link(flo.outputs[0], frac.inputs[1])
+    weights = w.get("ShaderNodeSeparateXYZ", "Preview Weights", -400, 70)
+    w.link(frac.outputs[0], weights.inputs[0])
+    taps = {tap: _bilinear_tap(w, tap, k, flo, size) for k, tap in enumerate(_TAPS)}
+    color = _bilinear_mix(w, taps, weights, 'VECTOR')
+    alpha = _bilinear_mix(w, taps, weights, 'FLOAT')
+    return color, alpha, w.changed
+
+
+def _bilinear_tap(w, tap, k, flo, size):
+    """The Closest lookup of texel ``floor(t) + tap`` (its centre, over S)."""
+    dx, dy = tap
+    prev = w.tree.nodes[PREVIEW_NODE]
+    ctr = w.get("ShaderNodeVectorMath", f"Preview Centre {dx}{dy}", -400, 30 - 80 * k,
+                _vmath('ADD', (dx + 0.5, dy + 0.5, 0.0)))
+    w.link(flo.outputs[0], ctr.inputs[0])
+    uv = w.get("ShaderNodeVectorMath", f"Preview UV {dx}{dy}", -400, -10 - 80 * k,
+               _vmath('DIVIDE'))
+    w.link(ctr.outputs[0], uv.inputs[0])
+    w.link(size.outputs[0], uv.inputs[1])
+    img = prev if tap == (0, 0) else w.get("ShaderNodeTexImage", _tap_name(dx, dy),
+                                           0, -240 - 40 * k)
+    if img.image != prev.image:
+        img.image = prev.image
+    for attr, v in (("interpolation", 'Closest'), ("extension", 'REPEAT')):
+        if getattr(img, attr) != v:
+            setattr(img, attr, v)
+    w.link(uv.outputs[0], img.inputs["Vector"])
+    return img
+
+
+def _bilinear_mix(w, taps, weights, kind):
+    """mix(mix(c00, c10, f.x), mix(c01, c11, f.x), f.y) of the taps' Color (VECTOR) or
+    Alpha (FLOAT); its output socket."""
+    sock, suffix = ("Color", "Vector") if kind == 'VECTOR' else ("Alpha", "Float")
+    name = "Preview Bilinear" if kind == 'VECTOR' else "Preview Alpha"
+    y = -120 * (kind == 'FLOAT')
+    rows = []
+    for dy in (0, 1):
+        m = w.get("ShaderNodeMix", f"{name} Row {dy}", 250, y + 40 * dy, _lerp(kind))
+        w.link(taps[(0, dy)].outputs[sock], _sock(m.inputs, "A_" + suffix))
+        w.link(taps[(1, dy)].outputs[sock], _sock(m.inputs, "B_" + suffix))
+        w.link(weights.outputs[0], _sock(m.inputs, "Factor_Float"))
+        rows.append(_sock(m.outputs, "Result_" + suffix))
+    m = w.get("ShaderNodeMix", name, 250, y + 80, _lerp(kind))
+    w.link(rows[0], _sock(m.inputs, "A_" + suffix))
+    w.link(rows[1], _sock(m.inputs, "B_" + suffix))
+    w.link(weights.outputs[1], _sock(m.inputs, "Factor_Float"))
+    return _sock(m.outputs, "Result_" + suffix)
+
+
+def set_preview_size(tree, size):
+    """Tell the bilinear filter the Preview image's size (``write_image``, image changes)."""
+    node = tree.nodes.get(PREVIEW_SIZE_NODE) if tree is not None else None
+    size = float(size)
+    if node is not None and size > 0 and node.outputs[0].default_value != size:
+        node.outputs[0].default_value = size
 
 
 # --- parameter values held in the inner group (a file that renders without the add-on) -------
@@ -751,11 +899,19 @@ def vector_is_linked(tree) -> bool:
     return og.inputs["Vector"].links[0].from_node.bl_idname == "NodeGroupInput"
 
 
-def _vector_users(tree):
-    """The nodes reading the Vector: the script and both fallback images."""
+def _vector_inputs(tree):
+    """The sockets reading the Vector: the script's, the Preview filter's (a group not yet
+    upgraded: the Preview image's own) and the Cells image's."""
     nodes = tree.nodes
-    return [n for n in (nodes.get("PPTBF OSL"), nodes.get(PREVIEW_NODE), nodes.get(CELLS_NODE))
-            if n is not None]
+    texel = nodes.get(TEXEL_NODE)
+    prev = nodes.get(PREVIEW_NODE)
+    socks = [n.inputs["Vector"] for n in (nodes.get("PPTBF OSL"), nodes.get(CELLS_NODE))
+             if n is not None]
+    if texel is not None:
+        socks.append(texel.inputs[0])
+    elif prev is not None:
+        socks.append(prev.inputs["Vector"])
+    return socks
 
 
 def set_vector_linked(tree, linked: bool):
@@ -764,15 +920,15 @@ def set_vector_linked(tree, linked: bool):
     if nodes.get("PPTBF OSL") is None or nodes.get(PREVIEW_NODE) is None:
         return
     src = nodes["Group Input"].outputs["Vector"] if linked else nodes["UV"].outputs["UV"]
-    for n in _vector_users(tree):
-        _relink(links, src, n.inputs["Vector"])
+    for dst in _vector_inputs(tree):
+        _relink(links, src, dst)
 
 
 def relink_vector(tree):
     """Remove and add again the links feeding the script and the fallback images their
     Vector (same wiring): makes Blender take note of them (see ``node.commit_rewired``)."""
     links = tree.links
-    for dst in (n.inputs["Vector"] for n in _vector_users(tree)):
+    for dst in _vector_inputs(tree):
         if not dst.links:
             continue
         src = dst.links[0].from_socket
@@ -821,12 +977,16 @@ def _set_image_of(tree, name, image):
 
 
 def inner_image(tree):
-    """The "Preview" image: RGBA = (pptbf, cell_uv_x, cell_uv_y, edge_distance), Linear."""
+    """The "Preview" image: RGBA = (pptbf, cell_uv_x, cell_uv_y, edge_distance), bilinear."""
     return _image_of(tree, PREVIEW_NODE)
 
 
 def set_inner_image(tree, image):
-    _set_image_of(tree, PREVIEW_NODE, image)
+    """Point the Preview lookups (all four taps of the filter) at ``image``."""
+    for dx, dy in _TAPS:
+        _set_image_of(tree, _tap_name(dx, dy), image)
+    if image is not None:
+        set_preview_size(tree, image.size[0])
 
 
 def inner_cells_image(tree):

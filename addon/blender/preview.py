@@ -3,7 +3,7 @@
 
 Every node owns two float images (packed into the .blend) that EEVEE, the viewport and
 Cycles without OSL show -- "Preview" RGBA = (PPTBF, Cell UV x, Cell UV y, Edge Distance),
-looked up Linear, and "Cells" RGBA = (Random, Cell ID, Cell Position x, y), looked up
+looked up bilinear (by the group itself: four Closest lookups), and "Cells" RGBA = (Random, Cell ID, Cell Position x, y), looked up
 Closest so that per-cell values are never blended across cell borders -- and an
 equalisation curve built from the structure's value distribution. With the node's
 ``tileable`` option they show the periodic version of the pattern (``periodic.tileable``),
@@ -342,6 +342,7 @@ def write_image(node, pptbf, random, cells=None):
     img = _own_image(tree, nt.inner_image, nt.set_inner_image, new_image, size)
     _fill(img, size, (pptbf, cells[_C["cell_uv_x"]], cells[_C["cell_uv_y"]],
                       cells[_C["edge_distance"]]))
+    nt.set_preview_size(tree, size)     # the node filters the image itself (bilinear)
     cimg = _own_image(tree, nt.inner_cells_image, nt.set_inner_cells_image, new_cells_image, size)
     _fill(cimg, size, (random, cells[_C["cell_id"]], cells[_C["cell_position_x"]],
                        cells[_C["cell_position_y"]]))
