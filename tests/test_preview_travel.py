@@ -10,7 +10,8 @@
   nested node groups; ``preview.render_counts``), not the one used only in scene B, nor an
   unused one; a second render re-renders nothing; a render of B then prepares B's node;
 * a Noise -> Jitter link prints the one-line warning in a render that shows the preview,
-  not in Cycles with OSL.
+  not in Cycles with OSL; also when render_pre runs outside the main thread (a UI render),
+  where nothing is rendered.
 """
 
 from __future__ import annotations
@@ -173,6 +174,18 @@ res["render_a_again"] = render(scene_a)
 res["render_b"] = render(scene_b)
 cycles(scene_a, osl=True)
 res["render_a_osl"] = render(scene_a)
+# a UI (F12) render calls render_pre in its own thread: the warning only, nothing rendered
+import threading
+cycles(scene_a, osl=False)
+na.preview_signature = ""           # stale: a main-thread render_pre would render it
+before = dict(pv.render_counts)
+print("RENDER thread", flush=True)
+th = threading.Thread(target=pv._on_render_pre, args=(scene_a,))
+th.start()
+th.join()
+print("RENDERED thread", flush=True)
+res["thread_counts_same"] = dict(pv.render_counts) == before
+res["thread_signature"] = na.preview_signature
 print("RESULT " + json.dumps(res))
 """
 
@@ -217,8 +230,10 @@ def test_previews_travel(repo_root, tmp_path):
     assert r["render_a_osl"] == dict(a=0, world=0, light=0, group=0, unused=0), r
 
     blocks = _blocks(proc.stdout)
-    assert len(blocks) == 4, proc.stdout[-4000:]
+    assert len(blocks) == 5, proc.stdout[-4000:]
     warn = [[ln for ln in b if ln.startswith("PPTBF: ") and "linked" in ln] for b in blocks]
     assert warn[0] == [WARNING], warn     # scene A without OSL: the Jitter link, once
     assert warn[1] == [WARNING], warn     # every render that shows the preview says it
     assert warn[2] == [] and warn[3] == [], warn   # scene B (no link); A with OSL
+    assert warn[4] == [WARNING], warn     # render_pre outside the main thread (UI render)
+    assert r["thread_counts_same"] and r["thread_signature"] == "", r   # nothing rendered

@@ -585,12 +585,18 @@ def _ensure_fallback(tree, cells_image=None) -> bool:
         csep = _node(tree, "ShaderNodeSeparateColor", "Cells Channels", (-200, 850))
         changed = True
     changed |= _relink(links, cells.outputs["Color"], csep.inputs[0])
-    color, alpha, bil_changed = _ensure_bilinear(tree, vec)
+    color, alpha, cell_color, bil_changed = _ensure_bilinear(tree, vec, cells, csep.outputs[1])
     changed |= bil_changed
     changed |= _relink(links, color, psep.inputs[0])
+    usep = nodes.get(CELL_UV_SEP)
+    if usep is None:
+        usep = _node(tree, "ShaderNodeSeparateColor", CELL_UV_SEP, (-200, 700))
+        usep.hide = True
+        changed = True
+    changed |= _relink(links, cell_color, usep.inputs[0])
     vec2 = {}
     for name, x, y, loc in (("Cell Position", csep.outputs[2], cells.outputs["Alpha"], 950),
-                            ("Cell UV", psep.outputs[1], psep.outputs[2], 650)):
+                            ("Cell UV", usep.outputs[1], usep.outputs[2], 650)):
         comb = nodes.get(name + " Channels")
         if comb is None:
             comb = _node(tree, "ShaderNodeCombineXYZ", name + " Channels", (-50, loc))
@@ -627,13 +633,25 @@ def _ensure_fallback(tree, cells_image=None) -> bool:
 # point-samples); its Closest lookups have none, so every non-OSL engine shows the same.
 #   t = Vector * S - 0.5, f = t - floor(t); tap (dx, dy) at (floor(t) + (dx, dy) + 0.5) / S
 #   Color = mix(mix(c00, c10, f.x), mix(c01, c11, f.x), f.y); the same for Alpha
+# Cell UV (G, B) is per cell: it jumps at every cell border, so its filter keeps only the
+# taps of the point's own cell (the Cells image, Closest, at the same texel centres, id ==
+# the point's Cells lookup): sum(w_k c_k) / sum(w_k) over them (the nearest texel if none
+# is). PPTBF and edge distance are continuous across borders (0 at a border, or the
+# windows overlap): dropping taps there would only blur them (bricks at 256²: 0.994 ->
+# 0.980 of the pixels within 2 %), so they keep the plain bilinear.
 # S ("Preview Size") is the image's size, set with the image (``set_preview_size``).
 PREVIEW_SIZE_NODE, TEXEL_NODE = "Preview Size", "Preview Texel"
+NEAREST_NODE = "Preview Nearest"     # Closest at the point: used where no tap is kept
+CELL_UV_MIX, CELL_UV_SEP = "Preview Cell UV", "Preview Cell UV Channels"
 _TAPS = ((0, 0), (1, 0), (0, 1), (1, 1))
 
 
 def _tap_name(dx, dy):
     return PREVIEW_NODE if (dx, dy) == (0, 0) else f"{PREVIEW_NODE} {dx}{dy}"
+
+
+def _cells_tap_name(dx, dy):
+    return f"{CELLS_NODE} {dx}{dy}"
 
 
 def _vector_source(tree):
@@ -690,9 +708,11 @@ class _Wiring:
         self.changed |= _relink(self.tree.links, src, dst)
 
 
-def _ensure_bilinear(tree, vec):
-    """Create / wire the manual bilinear filter of the Preview image (above); ``vec`` the
-    Vector source (None: left to ``set_vector_linked``). (Color, Alpha, changed)."""
+def _ensure_bilinear(tree, vec, cells, own_id):
+    """Create / wire the bilinear filter of the Preview image and its cell-aware twin for
+    Cell UV (above); ``vec`` the Vector source (None: left to ``set_vector_linked``),
+    ``cells`` the Cells node and ``own_id`` its Cell ID (the shading point's cell).
+    (Color, Alpha, cell-aware Color, changed)."""
     w = _Wiring(tree)
     prev = tree.nodes[PREVIEW_NODE]
     size = w.get("ShaderNodeValue", PREVIEW_SIZE_NODE, -800, 150)
@@ -700,8 +720,10 @@ def _ensure_bilinear(tree, vec):
         set_preview_size(tree, prev.image.size[0])
     texel = w.get("ShaderNodeVectorMath", TEXEL_NODE, -600, 150,
                   _vmath('MULTIPLY_ADD', None, (-0.5, -0.5, -0.5)))
-    if vec is not None and not texel.inputs[0].links:
-        w.link(vec, texel.inputs[0])
+    near = w.get("ShaderNodeTexImage", NEAREST_NODE, 0, -400)
+    for dst in (texel.inputs[0], near.inputs["Vector"]):
+        if vec is not None and not dst.links:
+            w.link(vec, dst)
     w.link(size.outputs[0], texel.inputs[1])
     flo = w.get("ShaderNodeVectorMath", "Preview Floor", -600, 110, _vmath('FLOOR'))
     w.link(texel.outputs[0], flo.inputs[0])
@@ -710,32 +732,12 @@ def _ensure_bilinear(tree, vec):
     w.link(flo.outputs[0], frac.inputs[1])
     weights = w.get("ShaderNodeSeparateXYZ", "Preview Weights", -400, 70)
     w.link(frac.outputs[0], weights.inputs[0])
+    _closest(near, prev.image)
     taps = {tap: _bilinear_tap(w, tap, k, flo, size) for k, tap in enumerate(_TAPS)}
     color = _bilinear_mix(w, taps, weights, 'VECTOR')
     alpha = _bilinear_mix(w, taps, weights, 'FLOAT')
-    return color, alpha, w.changed
-
-
-def _bilinear_tap(w, tap, k, flo, size):
-    """The Closest lookup of texel ``floor(t) + tap`` (its centre, over S)."""
-    dx, dy = tap
-    prev = w.tree.nodes[PREVIEW_NODE]
-    ctr = w.get("ShaderNodeVectorMath", f"Preview Centre {dx}{dy}", -400, 30 - 80 * k,
-                _vmath('ADD', (dx + 0.5, dy + 0.5, 0.0)))
-    w.link(flo.outputs[0], ctr.inputs[0])
-    uv = w.get("ShaderNodeVectorMath", f"Preview UV {dx}{dy}", -400, -10 - 80 * k,
-               _vmath('DIVIDE'))
-    w.link(ctr.outputs[0], uv.inputs[0])
-    w.link(size.outputs[0], uv.inputs[1])
-    img = prev if tap == (0, 0) else w.get("ShaderNodeTexImage", _tap_name(dx, dy),
-                                           0, -240 - 40 * k)
-    if img.image != prev.image:
-        img.image = prev.image
-    for attr, v in (("interpolation", 'Closest'), ("extension", 'REPEAT')):
-        if getattr(img, attr) != v:
-            setattr(img, attr, v)
-    w.link(uv.outputs[0], img.inputs["Vector"])
-    return img
+    kept = {tap: _kept_weight(w, tap, k, weights, cells, own_id) for k, tap in enumerate(_TAPS)}
+    return color, alpha, _cell_weighted_mix(w, taps, kept, near), w.changed
 
 
 def _bilinear_mix(w, taps, weights, kind):
@@ -756,6 +758,117 @@ def _bilinear_mix(w, taps, weights, kind):
     w.link(rows[1], _sock(m.inputs, "B_" + suffix))
     w.link(weights.outputs[1], _sock(m.inputs, "Factor_Float"))
     return _sock(m.outputs, "Result_" + suffix)
+
+
+def _closest(img, image):
+    """An Image Texture node reading ``image`` unfiltered (Closest, Repeat)."""
+    if img.image != image:
+        img.image = image
+    for attr, v in (("interpolation", 'Closest'), ("extension", 'REPEAT')):
+        if getattr(img, attr) != v:
+            setattr(img, attr, v)
+
+
+def _bilinear_tap(w, tap, k, flo, size):
+    """The Closest lookup of texel ``floor(t) + tap`` (its centre, over S)."""
+    dx, dy = tap
+    prev = w.tree.nodes[PREVIEW_NODE]
+    ctr = w.get("ShaderNodeVectorMath", f"Preview Centre {dx}{dy}", -400, 30 - 80 * k,
+                _vmath('ADD', (dx + 0.5, dy + 0.5, 0.0)))
+    w.link(flo.outputs[0], ctr.inputs[0])
+    uv = w.get("ShaderNodeVectorMath", f"Preview UV {dx}{dy}", -400, -10 - 80 * k,
+               _vmath('DIVIDE'))
+    w.link(ctr.outputs[0], uv.inputs[0])
+    w.link(size.outputs[0], uv.inputs[1])
+    img = prev if tap == (0, 0) else w.get("ShaderNodeTexImage", _tap_name(dx, dy),
+                                           0, -240 - 40 * k)
+    _closest(img, prev.image)
+    w.link(uv.outputs[0], img.inputs["Vector"])
+    return img
+
+
+def _math(op, b=None, c=None):
+    def setup(n):
+        n.operation = op
+        for i, v in ((1, b), (2, c)):
+            if v is not None:
+                n.inputs[i].default_value = v
+    return setup
+
+
+def _kept_weight(w, tap, k, weights, cells, own_id):
+    """The tap's bilinear weight times (its cell id == the shading point's): the Cells
+    image looked up Closest at the tap's texel centre (same UV as its Preview lookup)."""
+    dx, dy = tap
+    uv = w.tree.nodes[f"Preview UV {dx}{dy}"].outputs[0]
+    img = w.get("ShaderNodeTexImage", _cells_tap_name(dx, dy), 0, -560 - 40 * k)
+    _closest(img, cells.image)
+    w.link(uv, img.inputs["Vector"])
+    sep = w.get("ShaderNodeSeparateColor", f"Cells Tap {dx}{dy} Channels", 200, -560 - 40 * k)
+    w.link(img.outputs["Color"], sep.inputs[0])
+    same = w.get("ShaderNodeMath", f"Cells Tap {dx}{dy} Same", 350, -560 - 40 * k,
+                 _math('COMPARE', None, 0.5))       # ids are integers: exact
+    w.link(sep.outputs[1], same.inputs[0])
+    w.link(own_id, same.inputs[1])
+    fac = []
+    for axis, d in ((0, dx), (1, dy)):      # f (d = 1) or 1 - f (d = 0)
+        if d:
+            fac.append(weights.outputs[axis])
+            continue
+        one_minus = w.get("ShaderNodeMath", f"Preview Weight {'xy'[axis]}0", -250, 70 - 40 * axis,
+                          _math('SUBTRACT'))
+        one_minus.inputs[0].default_value = 1.0
+        w.link(weights.outputs[axis], one_minus.inputs[1])
+        fac.append(one_minus.outputs[0])
+    wxy = w.get("ShaderNodeMath", f"Preview Weight {dx}{dy}", -100, 30 - 80 * k,
+                _math('MULTIPLY'))
+    w.link(fac[0], wxy.inputs[0])
+    w.link(fac[1], wxy.inputs[1])
+    kept = w.get("ShaderNodeMath", f"Preview Kept {dx}{dy}", 500, -560 - 40 * k,
+                 _math('MULTIPLY'))
+    w.link(wxy.outputs[0], kept.inputs[0])
+    w.link(same.outputs[0], kept.inputs[1])
+    return kept.outputs[0]
+
+
+def _sum(w, name, socks, node, y):
+    """Left-to-right sum of ``socks`` through ``node`` (Math / Vector Math) ADD nodes."""
+    acc = socks[0]
+    for k, s in enumerate(socks[1:]):
+        a = w.get(node, f"{name} Sum {k}", 650 + 100 * k, y,
+                  _math('ADD') if node == "ShaderNodeMath" else _vmath('ADD'))
+        w.link(acc, a.inputs[0])
+        w.link(s, a.inputs[1])
+        acc = a.outputs[0]
+    return acc
+
+
+def _cell_weighted_mix(w, taps, kept, near):
+    """Color = sum(kept_k * c_k) / sum(kept_k): the taps of the shading point's cell only,
+    so the per-cell UV is never blended across a cell border; no tap kept (rounding at a
+    texel edge): the nearest texel (``near``, Closest at the point). Its output socket."""
+    total = _sum(w, "Preview Kept", [kept[t] for t in _TAPS], "ShaderNodeMath", -720)
+    inv = w.get("ShaderNodeMath", "Preview Kept Inverse", 950, -720, _math('DIVIDE'))
+    inv.inputs[0].default_value = 1.0
+    w.link(total, inv.inputs[1])            # Math DIVIDE by 0 gives 0
+    any_kept = w.get("ShaderNodeMath", "Preview Any Kept", 950, -760, _math('GREATER_THAN', 0.0))
+    w.link(total, any_kept.inputs[0])
+    terms = []
+    for k, t in enumerate(_TAPS):
+        m = w.get("ShaderNodeVectorMath", f"{CELL_UV_MIX} Term {t[0]}{t[1]}", 500, -300 - 20 * k,
+                  _vmath('SCALE'))
+        w.link(taps[t].outputs["Color"], m.inputs[0])
+        w.link(kept[t], m.inputs["Scale"])
+        terms.append(m.outputs[0])
+    acc = _sum(w, CELL_UV_MIX, terms, "ShaderNodeVectorMath", -300)
+    nrm = w.get("ShaderNodeVectorMath", f"{CELL_UV_MIX} Normalised", 950, -300, _vmath('SCALE'))
+    w.link(acc, nrm.inputs[0])
+    w.link(inv.outputs[0], nrm.inputs["Scale"])
+    m = w.get("ShaderNodeMix", CELL_UV_MIX, 1100, -300, _lerp('VECTOR'))
+    w.link(near.outputs["Color"], _sock(m.inputs, "A_Vector"))
+    w.link(nrm.outputs[0], _sock(m.inputs, "B_Vector"))
+    w.link(any_kept.outputs[0], _sock(m.inputs, "Factor_Float"))
+    return _sock(m.outputs, "Result_Vector")
 
 
 def set_preview_size(tree, size):
@@ -909,6 +1022,9 @@ def _vector_inputs(tree):
              if n is not None]
     if texel is not None:
         socks.append(texel.inputs[0])
+        near = nodes.get(NEAREST_NODE)
+        if near is not None:
+            socks.append(near.inputs["Vector"])
     elif prev is not None:
         socks.append(prev.inputs["Vector"])
     return socks
@@ -985,6 +1101,7 @@ def set_inner_image(tree, image):
     """Point the Preview lookups (all four taps of the filter) at ``image``."""
     for dx, dy in _TAPS:
         _set_image_of(tree, _tap_name(dx, dy), image)
+    _set_image_of(tree, NEAREST_NODE, image)
     if image is not None:
         set_preview_size(tree, image.size[0])
 
@@ -995,7 +1112,10 @@ def inner_cells_image(tree):
 
 
 def set_inner_cells_image(tree, image):
+    """Point the Cells lookups (the point's and the filter's four taps) at ``image``."""
     _set_image_of(tree, CELLS_NODE, image)
+    for dx, dy in _TAPS:
+        _set_image_of(tree, _cells_tap_name(dx, dy), image)
 
 
 def fallback_images(tree) -> list:

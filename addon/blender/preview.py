@@ -719,6 +719,20 @@ def prepare_render(scene):
             traceback.print_exc()
 
 
+def _print_linked_warnings(scene):
+    """The linked-parameter lines of a render of ``scene``, reading only (sockets'
+    ``is_linked``; no writes: safe outside the main thread)."""
+    try:
+        if not engine_shows_preview(scene):
+            return
+        for path, node in scene_nodes.used_nodes(scene, NODE_IDNAME):
+            line = linked_warning(path, node)
+            if line:
+                print(line)
+    except Exception:
+        traceback.print_exc()
+
+
 def prepare_save():
     """Before a save: every node's full-resolution previews (never the 128² sample)."""
     flush(full=True)
@@ -827,11 +841,13 @@ def engine_shows_preview(scene) -> bool:
 
 @persistent
 def _on_render_pre(scene, *_args):
-    # Only where the render runs in the main thread (background); the UI keeps its timer.
-    if not bpy.app.background or threading.current_thread() is not threading.main_thread():
-        return
     if getattr(scene, "name", "") == gpu_glsl.INIT_SCENE:
         return      # gpu_glsl.ensure_context's empty render shows no node
+    # Previews only where the render runs in the main thread (background); the UI keeps
+    # its timer. A UI (F12) render runs here in its own thread: only the log line then.
+    if not bpy.app.background or threading.current_thread() is not threading.main_thread():
+        _print_linked_warnings(scene)
+        return
     try:
         prepare_render(scene)
     except Exception:
