@@ -674,7 +674,8 @@ def _get_or_new(tree, idname, name, location, setup=None):
     return n, True
 
 
-def _vmath(op, b=None, c=None):
+def _operation(op, b=None, c=None):
+    """Set-up of a new Math / Vector Math node: ``op``, inputs 1 and 2 preset if given."""
     def setup(n):
         n.operation = op
         for i, v in ((1, b), (2, c)):
@@ -719,15 +720,15 @@ def _ensure_bilinear(tree, vec, cells, own_id):
     if prev.image is not None:      # groups of older versions: their image's size
         set_preview_size(tree, prev.image.size[0])
     texel = w.get("ShaderNodeVectorMath", TEXEL_NODE, -600, 150,
-                  _vmath('MULTIPLY_ADD', None, (-0.5, -0.5, -0.5)))
+                  _operation('MULTIPLY_ADD', None, (-0.5, -0.5, -0.5)))
     near = w.get("ShaderNodeTexImage", NEAREST_NODE, 0, -400)
     for dst in (texel.inputs[0], near.inputs["Vector"]):
         if vec is not None and not dst.links:
             w.link(vec, dst)
     w.link(size.outputs[0], texel.inputs[1])
-    flo = w.get("ShaderNodeVectorMath", "Preview Floor", -600, 110, _vmath('FLOOR'))
+    flo = w.get("ShaderNodeVectorMath", "Preview Floor", -600, 110, _operation('FLOOR'))
     w.link(texel.outputs[0], flo.inputs[0])
-    frac = w.get("ShaderNodeVectorMath", "Preview Fraction", -600, 70, _vmath('SUBTRACT'))
+    frac = w.get("ShaderNodeVectorMath", "Preview Fraction", -600, 70, _operation('SUBTRACT'))
     w.link(texel.outputs[0], frac.inputs[0])
     w.link(flo.outputs[0], frac.inputs[1])
     weights = w.get("ShaderNodeSeparateXYZ", "Preview Weights", -400, 70)
@@ -774,10 +775,10 @@ def _bilinear_tap(w, tap, k, flo, size):
     dx, dy = tap
     prev = w.tree.nodes[PREVIEW_NODE]
     ctr = w.get("ShaderNodeVectorMath", f"Preview Centre {dx}{dy}", -400, 30 - 80 * k,
-                _vmath('ADD', (dx + 0.5, dy + 0.5, 0.0)))
+                _operation('ADD', (dx + 0.5, dy + 0.5, 0.0)))
     w.link(flo.outputs[0], ctr.inputs[0])
     uv = w.get("ShaderNodeVectorMath", f"Preview UV {dx}{dy}", -400, -10 - 80 * k,
-               _vmath('DIVIDE'))
+               _operation('DIVIDE'))
     w.link(ctr.outputs[0], uv.inputs[0])
     w.link(size.outputs[0], uv.inputs[1])
     img = prev if tap == (0, 0) else w.get("ShaderNodeTexImage", _tap_name(dx, dy),
@@ -785,15 +786,6 @@ def _bilinear_tap(w, tap, k, flo, size):
     _closest(img, prev.image)
     w.link(uv.outputs[0], img.inputs["Vector"])
     return img
-
-
-def _math(op, b=None, c=None):
-    def setup(n):
-        n.operation = op
-        for i, v in ((1, b), (2, c)):
-            if v is not None:
-                n.inputs[i].default_value = v
-    return setup
 
 
 def _kept_weight(w, tap, k, weights, cells, own_id):
@@ -807,7 +799,7 @@ def _kept_weight(w, tap, k, weights, cells, own_id):
     sep = w.get("ShaderNodeSeparateColor", f"Cells Tap {dx}{dy} Channels", 200, -560 - 40 * k)
     w.link(img.outputs["Color"], sep.inputs[0])
     same = w.get("ShaderNodeMath", f"Cells Tap {dx}{dy} Same", 350, -560 - 40 * k,
-                 _math('COMPARE', None, 0.5))       # ids are integers: exact
+                 _operation('COMPARE', None, 0.5))       # ids are integers: exact
     w.link(sep.outputs[1], same.inputs[0])
     w.link(own_id, same.inputs[1])
     fac = []
@@ -816,16 +808,16 @@ def _kept_weight(w, tap, k, weights, cells, own_id):
             fac.append(weights.outputs[axis])
             continue
         one_minus = w.get("ShaderNodeMath", f"Preview Weight {'xy'[axis]}0", -250, 70 - 40 * axis,
-                          _math('SUBTRACT'))
+                          _operation('SUBTRACT'))
         one_minus.inputs[0].default_value = 1.0
         w.link(weights.outputs[axis], one_minus.inputs[1])
         fac.append(one_minus.outputs[0])
     wxy = w.get("ShaderNodeMath", f"Preview Weight {dx}{dy}", -100, 30 - 80 * k,
-                _math('MULTIPLY'))
+                _operation('MULTIPLY'))
     w.link(fac[0], wxy.inputs[0])
     w.link(fac[1], wxy.inputs[1])
     kept = w.get("ShaderNodeMath", f"Preview Kept {dx}{dy}", 500, -560 - 40 * k,
-                 _math('MULTIPLY'))
+                 _operation('MULTIPLY'))
     w.link(wxy.outputs[0], kept.inputs[0])
     w.link(same.outputs[0], kept.inputs[1])
     return kept.outputs[0]
@@ -835,8 +827,7 @@ def _sum(w, name, socks, node, y):
     """Left-to-right sum of ``socks`` through ``node`` (Math / Vector Math) ADD nodes."""
     acc = socks[0]
     for k, s in enumerate(socks[1:]):
-        a = w.get(node, f"{name} Sum {k}", 650 + 100 * k, y,
-                  _math('ADD') if node == "ShaderNodeMath" else _vmath('ADD'))
+        a = w.get(node, f"{name} Sum {k}", 650 + 100 * k, y, _operation('ADD'))
         w.link(acc, a.inputs[0])
         w.link(s, a.inputs[1])
         acc = a.outputs[0]
@@ -848,20 +839,22 @@ def _cell_weighted_mix(w, taps, kept, near):
     so the per-cell UV is never blended across a cell border; no tap kept (rounding at a
     texel edge): the nearest texel (``near``, Closest at the point). Its output socket."""
     total = _sum(w, "Preview Kept", [kept[t] for t in _TAPS], "ShaderNodeMath", -720)
-    inv = w.get("ShaderNodeMath", "Preview Kept Inverse", 950, -720, _math('DIVIDE'))
+    inv = w.get("ShaderNodeMath", "Preview Kept Inverse", 950, -720, _operation('DIVIDE'))
     inv.inputs[0].default_value = 1.0
     w.link(total, inv.inputs[1])            # Math DIVIDE by 0 gives 0
-    any_kept = w.get("ShaderNodeMath", "Preview Any Kept", 950, -760, _math('GREATER_THAN', 0.0))
+    any_kept = w.get("ShaderNodeMath", "Preview Any Kept", 950, -760,
+                     _operation('GREATER_THAN', 0.0))
     w.link(total, any_kept.inputs[0])
     terms = []
     for k, t in enumerate(_TAPS):
         m = w.get("ShaderNodeVectorMath", f"{CELL_UV_MIX} Term {t[0]}{t[1]}", 500, -300 - 20 * k,
-                  _vmath('SCALE'))
+                  _operation('SCALE'))
         w.link(taps[t].outputs["Color"], m.inputs[0])
         w.link(kept[t], m.inputs["Scale"])
         terms.append(m.outputs[0])
     acc = _sum(w, CELL_UV_MIX, terms, "ShaderNodeVectorMath", -300)
-    nrm = w.get("ShaderNodeVectorMath", f"{CELL_UV_MIX} Normalised", 950, -300, _vmath('SCALE'))
+    nrm = w.get("ShaderNodeVectorMath", f"{CELL_UV_MIX} Normalised", 950, -300,
+                _operation('SCALE'))
     w.link(acc, nrm.inputs[0])
     w.link(inv.outputs[0], nrm.inputs["Scale"])
     m = w.get("ShaderNodeMix", CELL_UV_MIX, 1100, -300, _lerp('VECTOR'))
