@@ -6,8 +6,10 @@ from __future__ import annotations
 
 import bpy
 
+from ..core.discontinuities import jumps_inside_cells
+
 __all__ = ["PPTBFPreferences", "ADDON_ID", "preview_resolution", "auto_resolution", "scene_resolution",
-           "preview_backend", "bake_backend", "get", "register", "unregister"]
+           "pattern_resolution", "preview_backend", "bake_backend", "get", "register", "unregister"]
 
 # The extension's package (``bl_ext.<repository>.pptbf``, or ``pptbf`` when imported directly).
 ADDON_ID = __package__.rsplit(".addon.blender", 1)[0] if __package__ else "pptbf"
@@ -46,7 +48,9 @@ class PPTBFPreferences(bpy.types.AddonPreferences):
                     "viewport and Cycles without OSL show (a quick 128x128 preview is shown "
                     "first after every change)",
         items=[(AUTO, "Auto", "From the scene's render resolution: the next power of two "
-                "at or above the larger rendered dimension (x percentage), 1024 to 4096")]
+                "at or above the larger rendered dimension (x percentage), 1024 to 4096; twice "
+                "that for patterns with sharp steps inside their cells (priority bombing, "
+                "indicator window)")]
         + [(str(r), f"{r} x {r}", f"{r} x {r} pixels") for r in RESOLUTIONS],
         default=AUTO,
         update=_on_resolution,
@@ -102,11 +106,15 @@ def scene_resolution(scene) -> int:
     return auto_resolution(r.resolution_x, r.resolution_y, r.resolution_percentage)
 
 
+def _preference() -> str:
+    prefs = get()
+    return getattr(prefs, "preview_resolution", AUTO) if prefs is not None else AUTO
+
+
 def preview_resolution(scene=None) -> int:
     """The preview size: the preference, or with Auto that of ``scene`` (default: the
     context's scene)."""
-    prefs = get()
-    value = getattr(prefs, "preview_resolution", AUTO) if prefs is not None else AUTO
+    value = _preference()
     if value != AUTO:
         try:
             return int(value)
@@ -115,6 +123,16 @@ def preview_resolution(scene=None) -> int:
     if scene is None:
         scene = getattr(bpy.context, "scene", None)
     return scene_resolution(scene)
+
+
+def pattern_resolution(size: int, params: dict) -> int:
+    """The preview size of a node with ``params`` where the scene's is ``size``: with Auto,
+    one power of two finer (up to 4096) for a pattern that jumps inside its cells (its
+    filtered lookup errs within about a texel of each jump; pebbles at 1024²: 0.990 of the
+    pixels within 2 %, at 2048²: 0.995, numpy model); otherwise ``size``."""
+    if _preference() == AUTO and jumps_inside_cells(params):
+        return max(int(size), min(2 * int(size), AUTO_RANGE[1]))
+    return int(size)
 
 
 def preview_backend() -> str:
