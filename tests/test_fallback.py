@@ -8,7 +8,8 @@ float EXR) whose Emission is (PPTBF, Random, Cell UV x + 2) of the plane's PPTBF
 columns = presets bricks, cells, hexagons, pebbles; rows = UV x1 (Vector unlinked), UV x4 through a Mapping
 node with the node's Tileable option, and a close-up (the x1 node seen through a plane whose
 UVs cover 1/10 of the square, off the texel grid). Preview resolution: the preference's Auto
-(1024 for this render), rendered in render_pre of the first fallback render (GPU path).
+(1024 for this render, 2048 for pebbles, whose PPTBF jumps inside its cells), rendered in
+render_pre of the first fallback render (GPU path).
 A fifth column holds a UV sphere (bricks, Vector = Generated x, y, Tileable on), seen from
 above: its covered pixels agree as the planes' (the layout of a linked Vector is OSL's).
 
@@ -19,11 +20,12 @@ Asserted (fractions of a plane's pixels):
   far more) on >= RANDOM_MIN of the pixels in every row and engine (the Cells image, Closest:
   only texels straddling a cell border disagree);
 * Cell UV x within TOL_CELL_UV of OSL on >= CELL_UV_MIN (its filter keeps only the taps
-  of the point's own cell: no blend across a border);
+  of the point's own cell, told by their Cell Position: no blend across a border; also in
+  EEVEE of Blender 4.5, whose half-float textures clamp the ids);
 * PPTBF within TOL_PPTBF x max of OSL on >= PPTBF_MIN in every row, in both engines: the
-  group filters the Preview image itself (four Closest lookups, Cycles' bilinear), so EEVEE
-  point-samples a minified preview (x1 / x4 rows: 8x / 32x) as Cycles does, without its
-  mipmaps.
+  group filters the Preview image itself (four Closest lookups, bilinear weights, the taps
+  across a jump from the nearest texel dropped), so EEVEE point-samples a minified preview
+  (x1 / x4 rows: 8x / 32x) as Cycles does, without its mipmaps.
 The agreement table (engine x scene x preset) and the render times are printed.
 """
 
@@ -46,18 +48,15 @@ TILE = N // 4            # one UV tile of the x4 row
 TOL_PPTBF = 0.02         # of the plane's OSL maximum
 RANDOM_TOL = 1e-3
 RANDOM_MIN = 0.99        # measured 0.9915 .. 1.0 (Cells image, Closest)
-# Pebbles' PPTBF has steep edges inside its cells (measured 0.974 .. 0.981): the failing
-# pixels' four taps all lie in the point's own cell (numpy model at 1024²: 0.0251 of the
-# 0.0255 failing), so a cell-aware filter does not help them (0.9744 -> 0.9745); the
-# others are continuous there (0.9998 .. 1.0).
+# measured 0.9949 .. 0.9971 for pebbles (jumps inside its cells: the filter keeps the
+# taps on the nearest texel's side, Auto gives it 2048²), 0.9999 .. 1.0 for the others
 TOL_CELL_UV = 0.02       # Cell UV is in [0, 1]
 # measured 0.9915 .. 1.0 (= Random's: only the point's own cell lookup errs); the plain
 # bilinear blended it across every cell border (0.980 .. 0.988 at uv1, numpy model)
 CELL_UV_MIN = 0.99
-# EEVEE of Blender 4.5 shows the plain bilinear's figures (0.9766 .. 1.0, = the numpy
-# model's bilinear): the id comparison does not take effect there (not yet understood)
-CELL_UV_MIN_EEVEE_4 = 0.97
-PPTBF_MIN = dict(bricks=0.99, cells=0.99, hexagons=0.99, pebbles=0.97)
+PPTBF_MIN = 0.99
+# Auto for this 640 x 384 render: 1024², 2048² for pebbles (priority bombing jumps)
+PREVIEW_SIZE = dict(bricks=1024, cells=1024, hexagons=1024, pebbles=2048)
 
 
 def _code(repo_root, renders):
@@ -179,7 +178,8 @@ def render(engine, osl=False):
     return H.render_result_pixels(scene)
 
 svm = render("CYCLES", osl=False)      # render_pre renders the previews (GPU, Auto size)
-sizes = sorted({{pv._preview_size_of(n) for n in H.pptbf_nodes()}})
+sizes = {{m.name: pv._preview_size_of(n) for m in bpy.data.materials
+         for n in m.node_tree.nodes if n.bl_idname == H.NODE}}
 eevee = render("EEVEE")
 eevee_again = render("EEVEE_again")   # shaders compiled: the lookups' own cost
 osl = render("CYCLES", osl=True)
@@ -269,7 +269,8 @@ def test_fallback_matches_osl(repo_root, tmp_path):
                               same_cover=float(np.mean((f[..., 3] > 0.5) == on)))
     print(json.dumps(dict(r, periodic=periodic, sphere=sphere), indent=1))
     _table(table)
-    assert r["preview_sizes"] == [1024], r       # Auto for a 640 x 384 render
+    assert r["preview_sizes"] == {f"{p} {row}": PREVIEW_SIZE[p] for p in PRESETS
+                                  for row in ("uv1", "uv4_tileable")} | {"bricks sphere": 1024}, r
     for engine, s in sphere.items():     # Generated (xy) + Tileable: OSL's layout
         assert s["covered"] > 0.7 and s["same_cover"] > 0.99 and s["nan"] == 0, (engine, s)
         assert s["pptbf"] >= 0.99 and s["random"] >= RANDOM_MIN, (engine, s)
@@ -279,11 +280,10 @@ def test_fallback_matches_osl(repo_root, tmp_path):
         where = (engine, preset, row, s)
         assert s["nan"] == 0, where
         assert s["random"] >= RANDOM_MIN, where
-        eevee4 = engine == "eevee" and tuple(r["version"]) < (5, 0)
-        assert s["cell_uv"] >= (CELL_UV_MIN_EEVEE_4 if eevee4 else CELL_UV_MIN), where
-        assert s["pptbf"] >= PPTBF_MIN[preset], where
+        assert s["cell_uv"] >= CELL_UV_MIN, where
+        assert s["pptbf"] >= PPTBF_MIN, where
         if row == "uv4_tileable":
-            assert s["pptbf_edges"] >= PPTBF_MIN[preset], where
+            assert s["pptbf_edges"] >= PPTBF_MIN, where
 
 
 # --- a file of the previous commit (one Linear "Preview" lookup) gets the filter on load ----

@@ -484,7 +484,6 @@ def build_inner_group(image, cells_image=None):
     img = _node(tree, "ShaderNodeTexImage", PREVIEW_NODE, (-500, 500), "Preview (fallback)")
     img.image = image
     img.extension = 'REPEAT'
-    _node(tree, "ShaderNodeSeparateColor", "Preview Channels", (-200, 500))
     _ensure_fallback(tree, cells_image)
     raw = nodes["Mix PPTBF"]
 
@@ -547,6 +546,19 @@ def build_inner_group(image, cells_image=None):
     return tree
 
 
+# nodes of older versions' groups that nothing reads any more
+_OBSOLETE_NODES = ("Preview Channels", "Preview Bilinear", "Preview Bilinear Row 0",
+                   "Preview Bilinear Row 1")
+
+
+def _remove_nodes(tree, names) -> bool:
+    """Remove the nodes called ``names`` that ``tree`` has; whether there were any."""
+    found = [tree.nodes[n] for n in names if n in tree.nodes]
+    for n in found:
+        tree.nodes.remove(n)
+    return bool(found)
+
+
 def _mix(tree, name, location, kind):
     m = _node(tree, "ShaderNodeMix", name, location)
     m.data_type = kind
@@ -564,8 +576,7 @@ def _ensure_fallback(tree, cells_image=None) -> bool:
     one image and two mixes), relinks what differs; whether anything changed."""
     nodes, links = tree.nodes, tree.links
     og, go, prev = nodes.get("PPTBF OSL"), nodes.get("Group Output"), nodes.get(PREVIEW_NODE)
-    psep = nodes.get("Preview Channels")
-    if og is None or go is None or prev is None or psep is None:
+    if og is None or go is None or prev is None:
         return False
     vec = _vector_source(tree)
     changed = False
@@ -585,9 +596,9 @@ def _ensure_fallback(tree, cells_image=None) -> bool:
         csep = _node(tree, "ShaderNodeSeparateColor", "Cells Channels", (-200, 850))
         changed = True
     changed |= _relink(links, cells.outputs["Color"], csep.inputs[0])
-    color, alpha, cell_color, bil_changed = _ensure_bilinear(tree, vec, cells, csep.outputs[1])
-    changed |= bil_changed
-    changed |= _relink(links, color, psep.inputs[0])
+    own = (csep.outputs[2], cells.outputs["Alpha"])      # the point's Cell Position
+    pptbf, alpha, cell_color, bil_changed = _ensure_bilinear(tree, vec, cells, own)
+    changed |= bil_changed | _remove_nodes(tree, _OBSOLETE_NODES)
     usep = nodes.get(CELL_UV_SEP)
     if usep is None:
         usep = _node(tree, "ShaderNodeSeparateColor", CELL_UV_SEP, (-200, 700))
@@ -606,7 +617,7 @@ def _ensure_fallback(tree, cells_image=None) -> bool:
         changed |= _relink(links, x, comb.inputs[0])
         changed |= _relink(links, y, comb.inputs[1])
         vec2[name] = comb.outputs[0]
-    fallback = {"PPTBF": psep.outputs[0], "Random": csep.outputs[0], "Cell ID": csep.outputs[1],
+    fallback = {"PPTBF": pptbf, "Random": csep.outputs[0], "Cell ID": csep.outputs[1],
                 "Cell Position": vec2["Cell Position"], "Cell UV": vec2["Cell UV"],
                 "Edge Distance": alpha}
     for k, (name, stype, _desc) in enumerate(o for o in OUTPUTS if o[0] in _OSL_OF):
@@ -634,14 +645,22 @@ def _ensure_fallback(tree, cells_image=None) -> bool:
 #   t = Vector * S - 0.5, f = t - floor(t); tap (dx, dy) at (floor(t) + (dx, dy) + 0.5) / S
 #   Color = mix(mix(c00, c10, f.x), mix(c01, c11, f.x), f.y); the same for Alpha
 # Cell UV (G, B) is per cell: it jumps at every cell border, so its filter keeps only the
-# taps of the point's own cell (the Cells image, Closest, at the same texel centres, id ==
-# the point's Cells lookup): sum(w_k c_k) / sum(w_k) over them (the nearest texel if none
-# is). PPTBF and edge distance are continuous across borders (0 at a border, or the
-# windows overlap): dropping taps there would only blur them (bricks at 256²: 0.994 ->
-# 0.980 of the pixels within 2 %), so they keep the plain bilinear.
-# S ("Preview Size") is the image's size, set with the image (``set_preview_size``).
+# taps of the point's own cell (the Cells image, Closest, at the same texel centres, Cell
+# Position == the point's Cells lookup): sum(w_k c_k) / sum(w_k) over them (the nearest
+# texel if none is). Edge distance is continuous across borders (0 at a border): bilinear.
+# PPTBF is continuous at cell borders (the windows) but may jump *inside* a cell: priority
+# bombing cuts each kernel at d = 1, where it is still e^-1, and the indicator window is
+# a step. A bilinear blend smears each jump over a texel (pebbles at 1024²: 0.974 of the
+# pixels within 2 %, numpy model), so its filter keeps only the taps within J ("Preview
+# Jump", 5 % of the image's largest PPTBF) of the nearest texel, the point's side of a
+# jump (0.990; 0.995 at 2048², Auto's size for such patterns). For the other patterns J
+# is unlimited (the bilinear): a steep continuous slope must keep all four taps.
+# S ("Preview Size") is the image's size, set with it (``set_preview_size``).
 PREVIEW_SIZE_NODE, TEXEL_NODE = "Preview Size", "Preview Texel"
 NEAREST_NODE = "Preview Nearest"     # Closest at the point: used where no tap is kept
+JUMP_NODE, PPTBF_MIX = "Preview Jump", "Preview PPTBF"
+JUMP_FRACTION = 0.05                 # J / the Preview's largest PPTBF
+NO_JUMP = 1.0e30                     # J of a pattern without jumps: every tap is kept
 CELL_UV_MIX, CELL_UV_SEP = "Preview Cell UV", "Preview Cell UV Channels"
 _TAPS = ((0, 0), (1, 0), (0, 1), (1, 1))
 
@@ -709,11 +728,12 @@ class _Wiring:
         self.changed |= _relink(self.tree.links, src, dst)
 
 
-def _ensure_bilinear(tree, vec, cells, own_id):
+def _ensure_bilinear(tree, vec, cells, own):
     """Create / wire the bilinear filter of the Preview image and its cell-aware twin for
     Cell UV (above); ``vec`` the Vector source (None: left to ``set_vector_linked``),
-    ``cells`` the Cells node and ``own_id`` its Cell ID (the shading point's cell).
-    (Color, Alpha, cell-aware Color, changed)."""
+    ``cells`` the Cells node and ``own`` its Cell Position (x, y sockets: the shading
+    point's cell).
+    (PPTBF, Alpha, cell-aware Color, changed)."""
     w = _Wiring(tree)
     prev = tree.nodes[PREVIEW_NODE]
     size = w.get("ShaderNodeValue", PREVIEW_SIZE_NODE, -800, 150)
@@ -735,30 +755,28 @@ def _ensure_bilinear(tree, vec, cells, own_id):
     w.link(frac.outputs[0], weights.inputs[0])
     _closest(near, prev.image)
     taps = {tap: _bilinear_tap(w, tap, k, flo, size) for k, tap in enumerate(_TAPS)}
-    color = _bilinear_mix(w, taps, weights, 'VECTOR')
-    alpha = _bilinear_mix(w, taps, weights, 'FLOAT')
-    kept = {tap: _kept_weight(w, tap, k, weights, cells, own_id) for k, tap in enumerate(_TAPS)}
-    return color, alpha, _cell_weighted_mix(w, taps, kept, near), w.changed
+    alpha = _bilinear_alpha(w, taps, weights)
+    kept = {tap: _kept_weight(w, tap, k, weights, cells, own) for k, tap in enumerate(_TAPS)}
+    pptbf = _pptbf_mix(w, taps, weights, near)
+    return pptbf, alpha, _cell_weighted_mix(w, taps, kept, near), w.changed
 
 
-def _bilinear_mix(w, taps, weights, kind):
-    """mix(mix(c00, c10, f.x), mix(c01, c11, f.x), f.y) of the taps' Color (VECTOR) or
-    Alpha (FLOAT); its output socket."""
-    sock, suffix = ("Color", "Vector") if kind == 'VECTOR' else ("Alpha", "Float")
-    name = "Preview Bilinear" if kind == 'VECTOR' else "Preview Alpha"
-    y = -120 * (kind == 'FLOAT')
+def _bilinear_alpha(w, taps, weights):
+    """mix(mix(a00, a10, f.x), mix(a01, a11, f.x), f.y) of the taps' Alpha (edge
+    distance); its output socket."""
     rows = []
     for dy in (0, 1):
-        m = w.get("ShaderNodeMix", f"{name} Row {dy}", 250, y + 40 * dy, _lerp(kind))
-        w.link(taps[(0, dy)].outputs[sock], _sock(m.inputs, "A_" + suffix))
-        w.link(taps[(1, dy)].outputs[sock], _sock(m.inputs, "B_" + suffix))
+        m = w.get("ShaderNodeMix", f"Preview Alpha Row {dy}", 250, -120 + 40 * dy,
+                  _lerp('FLOAT'))
+        w.link(taps[(0, dy)].outputs["Alpha"], _sock(m.inputs, "A_Float"))
+        w.link(taps[(1, dy)].outputs["Alpha"], _sock(m.inputs, "B_Float"))
         w.link(weights.outputs[0], _sock(m.inputs, "Factor_Float"))
-        rows.append(_sock(m.outputs, "Result_" + suffix))
-    m = w.get("ShaderNodeMix", name, 250, y + 80, _lerp(kind))
-    w.link(rows[0], _sock(m.inputs, "A_" + suffix))
-    w.link(rows[1], _sock(m.inputs, "B_" + suffix))
+        rows.append(_sock(m.outputs, "Result_Float"))
+    m = w.get("ShaderNodeMix", "Preview Alpha", 250, -40, _lerp('FLOAT'))
+    w.link(rows[0], _sock(m.inputs, "A_Float"))
+    w.link(rows[1], _sock(m.inputs, "B_Float"))
     w.link(weights.outputs[1], _sock(m.inputs, "Factor_Float"))
-    return _sock(m.outputs, "Result_" + suffix)
+    return _sock(m.outputs, "Result_Float")
 
 
 def _closest(img, image):
@@ -788,9 +806,13 @@ def _bilinear_tap(w, tap, k, flo, size):
     return img
 
 
-def _kept_weight(w, tap, k, weights, cells, own_id):
-    """The tap's bilinear weight times (its cell id == the shading point's): the Cells
-    image looked up Closest at the tap's texel centre (same UV as its Preview lookup)."""
+def _kept_weight(w, tap, k, weights, cells, own):
+    """The tap's bilinear weight times (its cell == the shading point's): the Cells image
+    looked up Closest at the tap's texel centre (same UV as its Preview lookup). Cells are
+    told apart by their Cell Position, not their id: EEVEE of Blender 4.5 uploads float
+    images as half floats (a texel of 9811763 reads 65504 there, whatever
+    ``use_half_precision`` says), which keeps positions of different cells apart but
+    clamps ids."""
     dx, dy = tap
     uv = w.tree.nodes[f"Preview UV {dx}{dy}"].outputs[0]
     img = w.get("ShaderNodeTexImage", _cells_tap_name(dx, dy), 0, -560 - 40 * k)
@@ -798,10 +820,23 @@ def _kept_weight(w, tap, k, weights, cells, own_id):
     w.link(uv, img.inputs["Vector"])
     sep = w.get("ShaderNodeSeparateColor", f"Cells Tap {dx}{dy} Channels", 200, -560 - 40 * k)
     w.link(img.outputs["Color"], sep.inputs[0])
-    same = w.get("ShaderNodeMath", f"Cells Tap {dx}{dy} Same", 350, -560 - 40 * k,
-                 _operation('COMPARE', None, 0.5))       # ids are integers: exact
-    w.link(sep.outputs[1], same.inputs[0])
-    w.link(own_id, same.inputs[1])
+    same = []       # one cell, one position: equal bit for bit (a half float each in 4.5)
+    taps_pos = ((sep.outputs[2], "Same"), (img.outputs["Alpha"], "Same Y"))
+    for axis, (src, name) in enumerate(taps_pos):
+        c = w.get("ShaderNodeMath", f"Cells Tap {dx}{dy} {name}", 350,
+                  -560 - 40 * k - 20 * axis, _operation('COMPARE'))
+        c.inputs[2].default_value = 0.0     # (Blender's least, 1e-5); groups before: 0.5 on ids
+        w.link(src, c.inputs[0])
+        w.link(own[axis], c.inputs[1])
+        same.append(c.outputs[0])
+    both = _gate(w, f"Cells Tap {dx}{dy} Same Cell", (420, -560 - 40 * k), same[0], same[1])
+    return _gate(w, f"Preview Kept {dx}{dy}", (500, -560 - 40 * k),
+                 _tap_weight(w, tap, k, weights), both)
+
+
+def _tap_weight(w, tap, k, weights):
+    """The tap's bilinear weight, (f or 1 - f) in x times (f or 1 - f) in y; its socket."""
+    dx, dy = tap
     fac = []
     for axis, d in ((0, dx), (1, dy)):      # f (d = 1) or 1 - f (d = 0)
         if d:
@@ -816,10 +851,14 @@ def _kept_weight(w, tap, k, weights, cells, own_id):
                 _operation('MULTIPLY'))
     w.link(fac[0], wxy.inputs[0])
     w.link(fac[1], wxy.inputs[1])
-    kept = w.get("ShaderNodeMath", f"Preview Kept {dx}{dy}", 500, -560 - 40 * k,
-                 _operation('MULTIPLY'))
-    w.link(wxy.outputs[0], kept.inputs[0])
-    w.link(same.outputs[0], kept.inputs[1])
+    return wxy.outputs[0]
+
+
+def _gate(w, name, location, weight, keep):
+    """weight x keep (1 or 0) through a Math node named ``name``; its socket."""
+    kept = w.get("ShaderNodeMath", name, *location, _operation('MULTIPLY'))
+    w.link(weight, kept.inputs[0])
+    w.link(keep, kept.inputs[1])
     return kept.outputs[0]
 
 
@@ -834,34 +873,86 @@ def _sum(w, name, socks, node, y):
     return acc
 
 
-def _cell_weighted_mix(w, taps, kept, near):
-    """Color = sum(kept_k * c_k) / sum(kept_k): the taps of the shading point's cell only,
-    so the per-cell UV is never blended across a cell border; no tap kept (rounding at a
-    texel edge): the nearest texel (``near``, Closest at the point). Its output socket."""
-    total = _sum(w, "Preview Kept", [kept[t] for t in _TAPS], "ShaderNodeMath", -720)
-    inv = w.get("ShaderNodeMath", "Preview Kept Inverse", 950, -720, _operation('DIVIDE'))
+def _weighted_mix(w, names, values, kept, nearest, kind, y):
+    """sum(kept_k * v_k) / sum(kept_k) of the taps' ``values`` (sockets, Color: VECTOR or
+    PPTBF: FLOAT); none kept (rounding at a texel edge): ``nearest``, the Closest lookup at
+    the point. ``names``: (weights, any kept, values) node-name prefixes. Its socket."""
+    wname, any_name, vname = names
+    total = _sum(w, wname, [kept[t] for t in _TAPS], "ShaderNodeMath", y - 420)
+    inv = w.get("ShaderNodeMath", f"{wname} Inverse", 950, y - 420, _operation('DIVIDE'))
     inv.inputs[0].default_value = 1.0
     w.link(total, inv.inputs[1])            # Math DIVIDE by 0 gives 0
-    any_kept = w.get("ShaderNodeMath", "Preview Any Kept", 950, -760,
-                     _operation('GREATER_THAN', 0.0))
+    any_kept = w.get("ShaderNodeMath", any_name, 950, y - 460, _operation('GREATER_THAN', 0.0))
     w.link(total, any_kept.inputs[0])
+    node, op, scale = (("ShaderNodeVectorMath", 'SCALE', "Scale") if kind == 'VECTOR'
+                       else ("ShaderNodeMath", 'MULTIPLY', 1))
     terms = []
     for k, t in enumerate(_TAPS):
-        m = w.get("ShaderNodeVectorMath", f"{CELL_UV_MIX} Term {t[0]}{t[1]}", 500, -300 - 20 * k,
-                  _operation('SCALE'))
-        w.link(taps[t].outputs["Color"], m.inputs[0])
-        w.link(kept[t], m.inputs["Scale"])
+        m = w.get(node, f"{vname} Term {t[0]}{t[1]}", 500, y - 20 * k, _operation(op))
+        w.link(values[t], m.inputs[0])
+        w.link(kept[t], m.inputs[scale])
         terms.append(m.outputs[0])
-    acc = _sum(w, CELL_UV_MIX, terms, "ShaderNodeVectorMath", -300)
-    nrm = w.get("ShaderNodeVectorMath", f"{CELL_UV_MIX} Normalised", 950, -300,
-                _operation('SCALE'))
-    w.link(acc, nrm.inputs[0])
-    w.link(inv.outputs[0], nrm.inputs["Scale"])
-    m = w.get("ShaderNodeMix", CELL_UV_MIX, 1100, -300, _lerp('VECTOR'))
-    w.link(near.outputs["Color"], _sock(m.inputs, "A_Vector"))
-    w.link(nrm.outputs[0], _sock(m.inputs, "B_Vector"))
+    nrm = w.get(node, f"{vname} Normalised", 950, y, _operation(op))
+    w.link(_sum(w, vname, terms, node, y), nrm.inputs[0])
+    w.link(inv.outputs[0], nrm.inputs[scale])
+    m = w.get("ShaderNodeMix", vname, 1100, y, _lerp(kind))
+    suffix = "Vector" if kind == 'VECTOR' else "Float"
+    w.link(nearest, _sock(m.inputs, "A_" + suffix))
+    w.link(nrm.outputs[0], _sock(m.inputs, "B_" + suffix))
     w.link(any_kept.outputs[0], _sock(m.inputs, "Factor_Float"))
-    return _sock(m.outputs, "Result_Vector")
+    return _sock(m.outputs, "Result_" + suffix)
+
+
+def _cell_weighted_mix(w, taps, kept, near):
+    """Cell UV's filter: the taps of the shading point's cell only (``kept``), so the
+    per-cell UV is never blended across a cell border. Its output socket (Color)."""
+    values = {t: taps[t].outputs["Color"] for t in _TAPS}
+    return _weighted_mix(w, ("Preview Kept", "Preview Any Kept", CELL_UV_MIX), values, kept,
+                         near.outputs["Color"], 'VECTOR', -300)
+
+
+def _pptbf_mix(w, taps, weights, near):
+    """PPTBF's filter: the taps within J of the nearest texel's PPTBF (the point's side of a
+    jump), bilinear weights. Its output socket (Float)."""
+    jump = w.get("ShaderNodeValue", JUMP_NODE, -800, 110, _no_jump)
+    nsep = w.get("ShaderNodeSeparateColor", f"{NEAREST_NODE} Channels", 200, -400)
+    w.link(near.outputs["Color"], nsep.inputs[0])
+    values, kept = {}, {}
+    for k, t in enumerate(_TAPS):
+        y = -1000 - 40 * k
+        sep = w.get("ShaderNodeSeparateColor", f"Preview Tap {t[0]}{t[1]} Channels", 200, y)
+        w.link(taps[t].outputs["Color"], sep.inputs[0])
+        near_side = w.get("ShaderNodeMath", f"Preview Tap {t[0]}{t[1]} Near Side", 350, y,
+                          _operation('COMPARE'))    # |tap - nearest| <= J
+        w.link(sep.outputs[0], near_side.inputs[0])
+        w.link(nsep.outputs[0], near_side.inputs[1])
+        w.link(jump.outputs[0], near_side.inputs[2])
+        values[t] = sep.outputs[0]
+        kept[t] = _gate(w, f"Preview Side {t[0]}{t[1]}", (500, y),
+                        _tap_weight(w, t, k, weights), near_side.outputs[0])
+    return _weighted_mix(w, ("Preview Side", "Preview Any Side", PPTBF_MIX), values, kept,
+                         nsep.outputs[0], 'FLOAT', -1200)
+
+
+def _no_jump(node):
+    """A new "Preview Jump" (a group of an older version): the bilinear until the next
+    preview sets J."""
+    node.outputs[0].default_value = NO_JUMP
+
+
+def preview_jump(pptbf_max, jumps):
+    """J for a Preview whose largest PPTBF is ``pptbf_max``: a fraction of it where the
+    pattern jumps inside its cells (``core.discontinuities``), else no limit (bilinear:
+    a steep but continuous slope keeps all four taps)."""
+    return JUMP_FRACTION * max(float(pptbf_max), 0.0) if jumps else NO_JUMP
+
+
+def set_preview_jump(tree, pptbf_max, jumps):
+    """Tell the PPTBF filter J (``preview_jump``; ``write_image``)."""
+    node = tree.nodes.get(JUMP_NODE) if tree is not None else None
+    j = preview_jump(pptbf_max, jumps)
+    if node is not None and node.outputs[0].default_value != j:
+        node.outputs[0].default_value = j
 
 
 def set_preview_size(tree, size):

@@ -57,6 +57,7 @@ import bpy
 from bpy.app.handlers import persistent
 
 from ..core import equalize, evaluator, evaluators, schema
+from ..core.discontinuities import jumps_inside_cells
 from . import gpu_glsl
 from . import node_tree as nt
 from . import preferences
@@ -343,6 +344,9 @@ def write_image(node, pptbf, random, cells=None):
     _fill(img, size, (pptbf, cells[_C["cell_uv_x"]], cells[_C["cell_uv_y"]],
                       cells[_C["edge_distance"]]))
     nt.set_preview_size(tree, size)     # the node filters the image itself (bilinear)
+    finite = pptbf[np.isfinite(pptbf)]
+    nt.set_preview_jump(tree, float(finite.max()) if finite.size else 0.0,
+                        jumps_inside_cells(node_params(node)))
     cimg = _own_image(tree, nt.inner_cells_image, nt.set_inner_cells_image, new_cells_image, size)
     _fill(cimg, size, (random, cells[_C["cell_id"]], cells[_C["cell_position_x"]],
                        cells[_C["cell_position_y"]]))
@@ -534,7 +538,8 @@ def request(node, *, sync=False, full=None, size=None):
     ``sync``: compute what is missing now (the sample, and the full preview when ``full``);
     otherwise missing renders go to the worker thread. ``full``: whether the
     full-resolution preview is wanted (default: yes in the UI, no in background mode).
-    ``size``: its resolution (default: the preference, Auto from the context's scene).
+    ``size``: its resolution (default: the preference, Auto from the context's scene;
+    with Auto, finer for patterns with jumps, ``preferences.pattern_resolution``).
     """
     if not _editable(node):
         return
@@ -546,7 +551,8 @@ def request(node, *, sync=False, full=None, size=None):
     nt.apply_tileable(tree, params, tileable)   # the OSL side of Tileable follows the sockets
     sig = node_signature(node, params)
     csig = curve_signature(sig, params["threshold"])
-    size = preferences.preview_resolution() if size is None else int(size)
+    size = preferences.pattern_resolution(
+        preferences.preview_resolution() if size is None else size, params)
     spec = None
     sample = _samples.get(sig)
     gpu = uses_gpu()
