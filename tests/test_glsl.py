@@ -11,13 +11,14 @@ figures are printed (``pytest -s``) and summarised by ``test_oracle_summary``.
 from __future__ import annotations
 
 import json
-import math
 import shutil
 import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+import glsl_helpers
 
 from addon.core import glsl_params
 from addon.core.params_io import read_paper
@@ -130,50 +131,17 @@ def test_glslang_vulkan(tmp_path, defines):
     _validate(tmp_path, src, ["-V", "--target-env", "vulkan1.0"], "vk")
 
 
-_GLSL_TYPES = {"FLOAT_2D": "sampler2D", "IVEC2": "ivec2", "VEC2": "vec2", "RG32F": "rg32f"}
-
-
-def _blender_declarations(vulkan: bool) -> str:
-    """What GPUShaderCreateInfo declares for the Blender entry (glsl_params.BLENDER_RESOURCES),
-    written out for glslang: OpenGL with bindings, or Vulkan with a push-constant block."""
-    from addon.core import glsl_params as gp
-    set0 = "set = 0, " if vulkan else ""
-    lines = [gp.BLENDER_BLOCK_TYPEDEF,
-             "layout(local_size_x = %d, local_size_y = %d, local_size_z = %d) in;"
-             % gp.BLENDER_LOCAL_SIZE]
-    push = []
-    for kind, *a in gp.BLENDER_RESOURCES:
-        if kind == "uniform_buf":
-            lines.append(f"layout({set0}binding = {a[0]}, std140) uniform {a[1]}_ubo "
-                         f"{{ {a[1]} {a[2]}; }};")
-        elif kind == "sampler":
-            lines.append(f"layout({set0}binding = {1 + a[0]}) uniform {_GLSL_TYPES[a[1]]} {a[2]};")
-        elif kind == "image":
-            lines.append(f"layout({set0}binding = {4 + a[0]}, {_GLSL_TYPES[a[1]]}) "
-                         f"uniform writeonly image2D {a[3]};")
-        else:
-            push.append((_GLSL_TYPES[a[0]], a[1]))
-    if vulkan:
-        lines.append("layout(push_constant) uniform PushBlock { "
-                     + " ".join(f"{t} _{n};" for t, n in push) + " } pc;")
-        lines += [f"#define {n} pc._{n}" for _t, n in push]
-    else:
-        lines += [f"layout(location = {10 + k}) uniform {t} {n};" for k, (t, n) in enumerate(push)]
-    return "\n".join(lines) + "\n"
-
-
 @pytest.mark.parametrize("vulkan", [False, True], ids=["opengl", "vulkan"])
 @pytest.mark.parametrize("defines", _SPECS, ids=_SPEC_IDS)
 def test_glslang_blender_entry(tmp_path, defines, vulkan):
     """The Blender gpu-module entry (glsl/pptbf_blender.comp) with the resources its
     GPUShaderCreateInfo declares compiles for OpenGL and Vulkan; push constants fit 128 bytes."""
-    from addon import gpu_harness
     from addon.core import glsl_params as gp
     sizes = {"IVEC2": 8, "VEC2": 8}
     push = sum(sizes[a[0]] for kind, *a in gp.BLENDER_RESOURCES if kind == "push_constant")
     assert push <= 128 - 0, push
-    entry = _blender_declarations(vulkan) + (GLSL / "pptbf_blender.comp").read_text(encoding="utf-8")
-    src = gpu_harness.assemble(entry, defines, version="#version 450" if vulkan else "#version 430")
+    src = glsl_helpers.blender_entry_source(gp.BLENDER_BLOCK_TYPEDEF, gp.BLENDER_RESOURCES,
+                                            defines, vulkan)
     if vulkan:
         _validate(tmp_path, src, ["-V", "--target-env", "vulkan1.0"], "bl_vk")
     else:

@@ -20,6 +20,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import glsl_helpers
+
 pytestmark = pytest.mark.gpu
 
 F32 = np.float32
@@ -193,41 +195,13 @@ def test_pack_period_slots():
 
 # ------------------------------------------------------------------ the variants under glslang
 
-_TYPES = {"FLOAT_2D": "sampler2D", "IVEC2": "ivec2", "VEC2": "vec2", "RG32F": "rg32f"}
-
-
 def _blender_variant_source(points: bool, periodic: bool, vulkan: bool) -> str:
-    """The Blender entry with what GPUShaderCreateInfo declares for a variant
-    (glsl_params.blender_resources), written out for glslang (as tests/test_glsl.py does)."""
-    from addon import gpu_harness
+    """The Blender entry with what GPUShaderCreateInfo declares for a variant."""
     from addon.core import glsl_params as gp
-    typedef, resources = gp.blender_resources(points, periodic)
-    s0 = "set = 0, " if vulkan else ""
-    lines = [typedef, "layout(local_size_x = %d, local_size_y = %d, local_size_z = %d) in;"
-             % gp.BLENDER_LOCAL_SIZE]
-    push = []
-    for kind, *a in resources:
-        if kind == "uniform_buf":
-            lines.append(f"layout({s0}binding = {a[0]}, std140) uniform {a[1]}_ubo "
-                         f"{{ {a[1]} {a[2]}; }};")
-        elif kind == "sampler":
-            lines.append(f"layout({s0}binding = {2 + a[0]}) uniform {_TYPES[a[1]]} {a[2]};")
-        elif kind == "image":
-            lines.append(f"layout({s0}binding = {6 + a[0]}, {_TYPES[a[1]]}) "
-                         f"uniform writeonly image2D {a[3]};")
-        else:
-            push.append((_TYPES[a[0]], a[1]))
-    if vulkan:
-        lines.append("layout(push_constant) uniform PushBlock { "
-                     + " ".join(f"{t} _{n};" for t, n in push) + " } pc;")
-        lines += [f"#define {n} pc._{n}" for _t, n in push]
-    else:
-        lines += [f"layout(location = {10 + k}) uniform {t} {n};" for k, (t, n) in enumerate(push)]
     defs = {"PPTBF_POINTS": "1"} if points else {}
     if periodic:
         defs["PPTBF_PERIODIC"] = "1"
-    entry = "\n".join(lines) + "\n" + gpu_harness._read("pptbf_blender.comp")
-    return gpu_harness.assemble(entry, defs, version="#version 450" if vulkan else "#version 430")
+    return glsl_helpers.blender_entry_source(*gp.blender_resources(points, periodic), defs, vulkan)
 
 
 @pytest.mark.parametrize("vulkan", [False, True], ids=["opengl", "vulkan"])
