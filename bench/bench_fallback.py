@@ -16,19 +16,14 @@ from __future__ import annotations
 
 import argparse
 import os
-import tempfile
 import time
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+import blender_env
 
-_USER = tempfile.mkdtemp(prefix="pptbf_bench_user_")
-for _var, _sub in (("BLENDER_USER_RESOURCES", "resources"), ("BLENDER_USER_CONFIG", "config"),
-                   ("BLENDER_USER_SCRIPTS", "scripts"), ("BLENDER_USER_EXTENSIONS", "extensions"),
-                   ("BLENDER_USER_DATAFILES", "datafiles")):
-    os.makedirs(os.path.join(_USER, _sub), exist_ok=True)
-    os.environ[_var] = os.path.join(_USER, _sub)   # before bpy is imported: never the user's own
-MODULE = "bl_ext.user_default.pptbf"
+ROOT = blender_env.ROOT
+
+blender_env.isolate_user()                # before bpy is imported
+MODULE = blender_env.MODULE
 
 
 def _timed(fn, *args, **kw):
@@ -48,14 +43,9 @@ def main(argv=None) -> int:
     except ImportError:
         print("bench_fallback: bpy not available, skipped")
         return 0
-    import addon_utils
     import importlib
 
-    ext = os.path.join(os.environ["BLENDER_USER_EXTENSIONS"], "user_default")
-    os.makedirs(ext, exist_ok=True)
-    os.symlink(str(ROOT), os.path.join(ext, "pptbf"), target_is_directory=True)
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    addon_utils.enable(MODULE, default_set=True)
+    blender_env.enable_addon(bpy)
     pv = importlib.import_module(MODULE + ".addon.blender.preview")
     gg = importlib.import_module(MODULE + ".addon.blender.gpu_glsl")
     pio = importlib.import_module(MODULE + ".addon.core.params_io")
