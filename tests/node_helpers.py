@@ -90,6 +90,62 @@ def plane(name="PPTBF test plane"):
     return me
 
 
+def emission_material(name):
+    """A new material whose tree is only an Emission into the Material Output:
+    (material, tree, emission node)."""
+    mat = bpy.data.materials.new(name)
+    if mat.node_tree is None:   # Blender < 5.0
+        mat.use_nodes = True
+    tree = mat.node_tree
+    for n in list(tree.nodes):
+        tree.nodes.remove(n)
+    out = tree.nodes.new("ShaderNodeOutputMaterial")
+    emit = tree.nodes.new("ShaderNodeEmission")
+    tree.links.new(emit.outputs[0], out.inputs["Surface"])
+    return mat, tree, emit
+
+
+def cycles_point_sampled(scene, osl):
+    """Cycles on the CPU (OSL or SVM), 1 sample, no adaptive sampling or denoising, a
+    0.01 px pixel filter, seed 0: each pixel shows the shader at its centre."""
+    scene.render.engine = 'CYCLES'
+    cyc = scene.cycles
+    cyc.device = 'CPU'
+    cyc.shading_system = osl
+    cyc.samples = 1
+    cyc.use_adaptive_sampling = False
+    cyc.use_denoising = False
+    cyc.filter_width = 0.01
+    cyc.seed = 0
+
+
+def eevee_point_sampled(scene):
+    """EEVEE (its identifier of this Blender version), 1 sample, no pixel filter."""
+    r = scene.render
+    engines = [e.identifier for e in r.bl_rna.properties["engine"].enum_items]
+    r.engine = "BLENDER_EEVEE" if "BLENDER_EEVEE" in engines else "BLENDER_EEVEE_NEXT"
+    r.filter_size = 0.0
+    scene.eevee.taa_render_samples = 1
+
+
+def ortho_camera(scene, scale, location):
+    """An orthographic camera looking down -z from ``location``, the scene's camera."""
+    cam = bpy.data.cameras.new("cam")
+    cam.type = "ORTHO"
+    cam.ortho_scale = scale
+    co = bpy.data.objects.new("cam", cam)
+    co.location = location
+    scene.collection.objects.link(co)
+    scene.camera = co
+    return co
+
+
+def raw_view(scene):
+    """Raw view transform, no look: the render buffer holds the shader's values."""
+    scene.view_settings.view_transform = "Raw"
+    scene.view_settings.look = "None"
+
+
 class BakeScene:
     """Plane + material (Emission of three float outputs) + bake image, Cycles CPU."""
 
@@ -97,35 +153,19 @@ class BakeScene:
         self.size = int(size)
         self.scene = scene or bpy.context.scene
         sc = self.scene
-        sc.render.engine = 'CYCLES'
-        cyc = sc.cycles
-        cyc.device = 'CPU'
-        cyc.shading_system = osl
-        cyc.samples = 1
-        cyc.use_adaptive_sampling = False
-        cyc.use_denoising = False
-        cyc.filter_width = 0.01
-        cyc.seed = 0
+        cycles_point_sampled(sc, osl)
         sc.render.bake.margin = 0
         sc.render.bake.use_clear = True
         sc.render.bake.target = 'IMAGE_TEXTURES'
         self.mesh = plane()
         self.object = bpy.data.objects.new("PPTBF test plane", self.mesh)
         sc.collection.objects.link(self.object)
-        self.material = bpy.data.materials.new("PPTBF test material")
-        if self.material.node_tree is None:   # Blender < 5.0
-            self.material.use_nodes = True
+        self.material, tree, self.emit = emission_material("PPTBF test material")
         self.mesh.materials.append(self.material)
-        tree = self.material.node_tree
-        for n in list(tree.nodes):
-            tree.nodes.remove(n)
         self.tree = tree
-        self.out = tree.nodes.new('ShaderNodeOutputMaterial')
-        self.emit = tree.nodes.new('ShaderNodeEmission')
         self.emit.inputs['Strength'].default_value = 1.0
         self.comb = tree.nodes.new('ShaderNodeCombineXYZ')
         tree.links.new(self.comb.outputs[0], self.emit.inputs['Color'])
-        tree.links.new(self.emit.outputs[0], self.out.inputs['Surface'])
         self.image = bpy.data.images.new("PPTBF test bake", self.size, self.size, alpha=True,
                                          float_buffer=True)
         self.image.colorspace_settings.name = 'Non-Color'
@@ -187,37 +227,19 @@ def eevee_scene(size, scene=None):
     me = plane()
     ob = bpy.data.objects.new("plane", me)
     scene.collection.objects.link(ob)
-    mat = bpy.data.materials.new("m")
-    if mat.node_tree is None:   # Blender < 5.0
-        mat.use_nodes = True
+    mat, tree, emit = emission_material("m")
     me.materials.append(mat)
-    tree = mat.node_tree
-    for n in list(tree.nodes):
-        tree.nodes.remove(n)
-    out = tree.nodes.new("ShaderNodeOutputMaterial")
-    emit = tree.nodes.new("ShaderNodeEmission")
     comb = tree.nodes.new("ShaderNodeCombineXYZ")
     node = tree.nodes.new(NODE)
     for c, name in enumerate(("PPTBF", "Random", "Mask")):
         tree.links.new(node.outputs[name], comb.inputs[c])
     tree.links.new(comb.outputs[0], emit.inputs["Color"])
-    tree.links.new(emit.outputs[0], out.inputs["Surface"])
-    cam = bpy.data.cameras.new("cam")
-    cam.type = "ORTHO"
-    cam.ortho_scale = 2.0
-    co = bpy.data.objects.new("cam", cam)
-    co.location = (0, 0, 5)
-    scene.collection.objects.link(co)
-    scene.camera = co
+    ortho_camera(scene, 2.0, (0, 0, 5))
+    eevee_point_sampled(scene)
     r = scene.render
-    engines = [e.identifier for e in r.bl_rna.properties["engine"].enum_items]
-    r.engine = "BLENDER_EEVEE" if "BLENDER_EEVEE" in engines else "BLENDER_EEVEE_NEXT"
     r.resolution_x = r.resolution_y = int(size)
     r.resolution_percentage = 100
-    r.filter_size = 0.0
-    scene.eevee.taa_render_samples = 1
-    scene.view_settings.view_transform = "Raw"
-    scene.view_settings.look = "None"
+    raw_view(scene)
     return scene, node
 
 

@@ -79,14 +79,7 @@ scene = bpy.context.scene
 timing = {{}}
 
 def material(preset, row):
-    mat = bpy.data.materials.new(f"{{preset}} {{row}}")
-    if mat.node_tree is None:
-        mat.use_nodes = True
-    tree = mat.node_tree
-    for n in list(tree.nodes):
-        tree.nodes.remove(n)
-    out = tree.nodes.new("ShaderNodeOutputMaterial")
-    emit = tree.nodes.new("ShaderNodeEmission")
+    mat, tree, emit = H.emission_material(f"{{preset}} {{row}}")
     comb = tree.nodes.new("ShaderNodeCombineXYZ")
     node = tree.nodes.new(H.NODE)
     H.set_params(node, pio.read_preset({str(repo_root / "presets")!r} + f"/{{preset}}.json"))
@@ -115,7 +108,6 @@ def material(preset, row):
     tree.links.new(sep.outputs[0], pos.inputs[0])
     tree.links.new(pos.outputs[0], comb.inputs[2])
     tree.links.new(comb.outputs[0], emit.inputs["Color"])
-    tree.links.new(emit.outputs[0], out.inputs["Surface"])
     return mat
 
 for c, preset in enumerate(PRESETS):
@@ -141,37 +133,19 @@ me.materials.append(material("bricks", "sphere"))
 sph = bpy.data.objects.new("sphere", me)
 sph.location = (5.0, -2.0, 0.0)
 scene.collection.objects.link(sph)
-cam = bpy.data.cameras.new("cam")
-cam.type = "ORTHO"
-cam.ortho_scale = 10.0
-co = bpy.data.objects.new("cam", cam)
-co.location = (1, 0, 5)
-scene.collection.objects.link(co)
-scene.camera = co
+H.ortho_camera(scene, 10.0, (1, 0, 5))
 rs = scene.render
 rs.resolution_x, rs.resolution_y, rs.resolution_percentage = 5 * N, 3 * N, 100
 rs.film_transparent = True                  # alpha 0 off the objects: the sphere's mask
-scene.view_settings.view_transform = "Raw"
-scene.view_settings.look = "None"
+H.raw_view(scene)
 if scene.world is not None:
     scene.world = None                      # black background, no light: emission only
 
 def render(engine, osl=False):
     if engine == "CYCLES":
-        rs.engine = "CYCLES"
-        cy = scene.cycles
-        cy.device = "CPU"
-        cy.shading_system = osl
-        cy.samples = 1
-        cy.use_adaptive_sampling = False
-        cy.use_denoising = False
-        cy.filter_width = 0.01
-        cy.seed = 0
+        H.cycles_point_sampled(scene, osl)
     else:
-        engines = [e.identifier for e in rs.bl_rna.properties["engine"].enum_items]
-        rs.engine = "BLENDER_EEVEE" if "BLENDER_EEVEE" in engines else "BLENDER_EEVEE_NEXT"
-        rs.filter_size = 0.0
-        scene.eevee.taa_render_samples = 1
+        H.eevee_point_sampled(scene)
     t0 = time.perf_counter()
     bpy.ops.render.render(write_still=False)
     timing[engine + ("_osl" if osl else "")] = round(time.perf_counter() - t0, 2)
@@ -350,10 +324,7 @@ tree = H.pptbf_nodes()[0].node_tree
 def render(engine, osl=False):
     scene.render.engine = engine
     if engine == "CYCLES":
-        cy = scene.cycles
-        cy.device, cy.shading_system, cy.samples = "CPU", osl, 1
-        cy.use_adaptive_sampling = cy.use_denoising = False
-        cy.filter_width = 0.01
+        H.cycles_point_sampled(scene, osl)
     bpy.ops.render.render(write_still=False)
     return H.render_result_pixels(scene)
 eevee = render(scene.render.engine)
