@@ -3,8 +3,10 @@
 
 Every node owns two float images (packed into the .blend) that EEVEE, the viewport and
 Cycles without OSL show -- "Preview" RGBA = (PPTBF, Cell UV x, Cell UV y, Edge Distance),
-looked up bilinear (by the group itself: four Closest lookups), and "Cells" RGBA = (Random, Cell ID, Cell Position x, y), looked up
-Closest so that per-cell values are never blended across cell borders -- and an
+filtered by the group itself (four Closest lookups with bilinear weights; taps across a
+jump of the PPTBF or a cell border dropped, ``node_tree``), and "Cells" RGBA = (Random,
+Cell ID, Cell Position x, y), looked up Closest so that per-cell values are never blended
+across cell borders -- and an
 equalisation curve built from the structure's value distribution. With the node's
 ``tileable`` option they show the periodic version of the pattern (``periodic.tileable``),
 the same function the OSL computes then. All are computed from the node's parameters by
@@ -343,7 +345,7 @@ def write_image(node, pptbf, random, cells=None):
     img = _own_image(tree, nt.inner_image, nt.set_inner_image, new_image, size)
     _fill(img, size, (pptbf, cells[_C["cell_uv_x"]], cells[_C["cell_uv_y"]],
                       cells[_C["edge_distance"]]))
-    nt.set_preview_size(tree, size)     # the node filters the image itself (bilinear)
+    nt.set_preview_size(tree, size)     # the node filters the image itself
     finite = pptbf[np.isfinite(pptbf)]
     nt.set_preview_jump(tree, float(finite.max()) if finite.size else 0.0,
                         jumps_inside_cells(node_params(node)))
