@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
+import sys
 import tempfile
 import time
 
@@ -34,51 +35,28 @@ MODULE = blender_env.MODULE
 N = 128
 
 
-def _plane(bpy, name, x):
-    me = bpy.data.meshes.new(name)
-    me.from_pydata([(x - 1, -1, 0), (x + 1, -1, 0), (x + 1, 1, 0), (x - 1, 1, 0)], [],
-                   [(0, 1, 2, 3)])
-    uv = me.uv_layers.new(name="UVMap")
-    for loop, co in zip(uv.data, ((0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0))):
-        loop.uv = co
-    me.update()
-    bpy.context.scene.collection.objects.link(bpy.data.objects.new(name, me))
-    return me
-
-
-def _material(bpy, name, node_idname):
-    mat = bpy.data.materials.new(name)
-    if mat.node_tree is None:        # Blender < 5.0
-        mat.use_nodes = True
-    tree = mat.node_tree
-    for n in list(tree.nodes):
-        tree.nodes.remove(n)
-    out = tree.nodes.new("ShaderNodeOutputMaterial")
-    emit = tree.nodes.new("ShaderNodeEmission")
-    node = tree.nodes.new(node_idname)
-    tree.links.new(node.outputs["PPTBF"], emit.inputs["Color"])
-    tree.links.new(emit.outputs[0], out.inputs["Surface"])
-    return mat, node
-
-
-def _scene(bpy, count):
+def _scene(bpy, H, names, node_idname):
+    """One plane per preset in a row (its own material: Emission = PPTBF of its node), an
+    orthographic camera framing them, EEVEE point-sampled, Raw view; the nodes."""
     scene = bpy.context.scene
-    cam = bpy.data.cameras.new("cam")
-    cam.type, cam.ortho_scale = "ORTHO", 2.0 * count
-    co = bpy.data.objects.new("cam", cam)
-    co.location = (count - 1, 0, 5)
-    scene.collection.objects.link(co)
-    scene.camera = co
+    nodes = []
+    for k, name in enumerate(names):
+        me = H.plane(name)
+        for v in me.vertices:
+            v.co.x += 2 * k
+        scene.collection.objects.link(bpy.data.objects.new(name, me))
+        mat, tree, emit = H.emission_material(name)
+        me.materials.append(mat)
+        node = tree.nodes.new(node_idname)
+        tree.links.new(node.outputs["PPTBF"], emit.inputs["Color"])
+        nodes.append(node)
+    H.ortho_camera(scene, 2.0 * len(names), (len(names) - 1, 0, 5))
+    H.eevee_point_sampled(scene)
+    H.raw_view(scene)
     r = scene.render
-    engines = [e.identifier for e in r.bl_rna.properties["engine"].enum_items]
-    r.engine = "BLENDER_EEVEE" if "BLENDER_EEVEE" in engines else "BLENDER_EEVEE_NEXT"
-    r.resolution_x, r.resolution_y, r.resolution_percentage = N * count, N, 100
-    r.filter_size = 0.0
-    scene.eevee.taa_render_samples = 1
-    scene.view_settings.view_transform = "Raw"
-    scene.view_settings.look = "None"
+    r.resolution_x, r.resolution_y, r.resolution_percentage = N * len(names), N, 100
     bpy.context.preferences.system.anisotropic_filter = "FILTER_0"
-    return scene
+    return scene, nodes
 
 
 def _bilinear(tree):
@@ -154,14 +132,11 @@ def main(argv=None) -> int:
     io = importlib.import_module(MODULE + ".addon.core.params_io")
     names = args.presets.split(",")
     gg.ensure_context()
-    scene = _scene(bpy, len(names))
-    nodes = []
-    for k, name in enumerate(names):
-        me = _plane(bpy, name, 2 * k)
-        mat, node = _material(bpy, name, pv.NODE_IDNAME)
-        me.materials.append(mat)
+    sys.path.insert(0, str(ROOT / "tests"))
+    import node_helpers as H        # the tests' scene set-up (needs bpy)
+    scene, nodes = _scene(bpy, H, names, pv.NODE_IDNAME)
+    for name, node in zip(names, nodes):
         pio.apply_params(node, io.read_preset(str(ROOT / "presets" / f"{name}.json")))
-        nodes.append(node)
     pv.flush(full=True, size=1024)
     out = tempfile.mkdtemp(prefix="pptbf_bench_filter_")
     times = {"jump": ([], []), "bilinear": ([], [])}
