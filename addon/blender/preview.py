@@ -346,8 +346,7 @@ def write_image(node, pptbf, random, cells=None):
     _fill(img, size, (pptbf, cells[_C["cell_uv_x"]], cells[_C["cell_uv_y"]],
                       cells[_C["edge_distance"]]))
     nt.set_preview_size(tree, size)     # the node filters the image itself
-    finite = pptbf[np.isfinite(pptbf)]
-    nt.set_preview_jump(tree, float(finite.max()) if finite.size else 0.0,
+    nt.set_preview_jump(tree, float(np.max(pptbf, initial=0.0, where=np.isfinite(pptbf))),
                         jumps_inside_cells(node_params(node)))
     cimg = _own_image(tree, nt.inner_cells_image, nt.set_inner_cells_image, new_cells_image, size)
     _fill(cimg, size, (random, cells[_C["cell_id"]], cells[_C["cell_position_x"]],
